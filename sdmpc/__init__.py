@@ -1,0 +1,34 @@
+"""sdmpc: robust MPC of uncertain sampled-data systems by LMIs (Raff, Sinz, Allgower).
+
+The main entry points:
+
+* :class:`Problem` — the polytopic system, weights, delta_max and constraint rows;
+* :func:`solve_lmi` — Theorem 1 at one state, certified (:class:`LMISolution`);
+* :func:`formulate` and :mod:`sdmpc.backends` — the conic form built once, solvers set up once;
+* :mod:`sdmpc.examples` — the paper's CSTR and spring-mass systems.
+"""
+from __future__ import annotations
+
+from . import backends, examples
+from .backends import BackendUnavailable
+from .formulation import ConicForm, formulate
+from .problem import MixedConstraintWarning, Problem
+from .solution import LMISolution
+
+__all__ = ["Problem", "MixedConstraintWarning", "ConicForm", "formulate", "solve_lmi", "LMISolution",
+           "BackendUnavailable", "backends", "examples"]
+__version__ = "0.1.0"
+
+
+def solve_lmi(problem: Problem, x, backend: str = "clarabel", **options) -> LMISolution:
+    """Solve Theorem 1 once at state ``x`` and certify the result.
+
+    For repeated solves build the form and the solver once instead:
+    ``sdmpc.backends.get(backend).setup(sdmpc.formulate(problem), **options).solve(x)``.
+    Options not understood by sdmpc are passed to the solver.
+    """
+    if not isinstance(problem, Problem):
+        raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
+    form_opts = {k: options.pop(k) for k in ("margin", "scale_delta") if k in options}
+    solver = backends.get(backend).setup(formulate(problem, **form_opts), **options)
+    return solver.solve(x)

@@ -1,0 +1,154 @@
+"""The backend interface: neutral ConicForm in, certified LMISolution out.
+
+A backend module defines one subclass of :class:`Backend` with
+
+* ``name`` and ``modules`` (what must import for it to be available),
+* ``_prepare(form, options)`` -> solver data, built once per form (CVXPY's ``apply``),
+* ``_solve(data, h, warm)`` -> :class:`~sdmpc.solution.RawResult` for the right-hand side
+  ``h`` (CVXPY's ``solve_via_data`` + ``invert``): primal y, dual Z as stacked full blocks.
+
+Everything else — the state -> right-hand side map, the relaxation of inactive constraint
+rows at small states, the numpy certificate and the status rule — is done here, identically
+for every backend.
+"""
+from __future__ import annotations
+
+import importlib
+import time
+from typing import ClassVar
+
+import numpy as np
+
+from ..formulation.conic import ConicForm
+from ..solution import LMISolution, RawResult, make_solution
+
+__all__ = ["Backend", "BackendUnavailable", "DEFAULT_RELAX_ROWS_ABOVE"]
+
+#: Above this value of the (13b) constant w = 1/||x||^2 the solver first tries the problem
+#: without the constraint rows and verifies them afterwards (exact when they are inactive;
+#: design.md, "Scale of the state"); a failed verification falls back to the full problem.
+DEFAULT_RELAX_ROWS_ABOVE = 1e4
+
+
+class BackendUnavailable(ValueError):
+    """An unknown backend name, or a backend that cannot run here (not installed/licensed)."""
+
+    def __init__(self, name: str, reason: str, available: list):
+        self.name, self.reason, self.available = name, reason, list(available)
+        super().__init__(f"backend {name!r} is unavailable: {reason}; available here: {self.available}")
+
+
+class Backend:
+    """Base class of all SDP backends; see the module docstring."""
+
+    name: ClassVar[str] = ""
+    modules: ClassVar[tuple] = ()
+    #: options every backend understands (consumed here, not passed to the solver)
+    common_options: ClassVar[tuple] = ("relax_rows_above", "warm_start")
+
+    # ------------------------------------------------------------ availability
+    @classmethod
+    def unavailable_reason(cls) -> str | None:
+        """None when the backend can run here, else a short reason ("not installed: ...")."""
+        for mod in cls.modules:
+            try:
+                importlib.import_module(mod)
+            except Exception as exc:  # ImportError, or a broken binary
+                return f"not installed (import {mod!r} failed: {exc})"
+        return None
+
+    # ------------------------------------------------------------ construction
+    @classmethod
+    def setup(cls, form: ConicForm, **options) -> "Backend":
+        """Build the solver data for ``form`` once; returns a solver with ``.solve(x)``."""
+        return cls(form, **options)
+
+    def __init__(self, form: ConicForm, **options):
+        if not isinstance(form, ConicForm):
+            raise ValueError(f"form must be a ConicForm (sdmpc.formulate(problem)), got {type(form).__name__}")
+        reason = self.unavailable_reason()
+        if reason is not None:
+            from . import available
+            raise BackendUnavailable(self.name, reason, available())
+        self.form = form
+        self.relax_rows_above = float(options.pop("relax_rows_above", DEFAULT_RELAX_ROWS_ABOVE))
+        self.warm_start = bool(options.pop("warm_start", False))
+        self.options = options
+        t0 = time.perf_counter()
+        self._data = self._prepare(form, dict(options))
+        self._data_relaxed = self._prepare(form.relaxed, dict(options)) if form.relaxed is not None else None
+        self.setup_time = time.perf_counter() - t0
+        self._last = {}      # per data id: last (y, Z) for warm starts
+
+    # ------------------------------------------------------------ to implement
+    def _prepare(self, form: ConicForm, options: dict):
+        raise NotImplementedError
+
+    def _solve(self, data, h: np.ndarray, warm) -> RawResult:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------ solving
+    def _check_state(self, x) -> np.ndarray:
+        n = self.form.n
+        try:
+            x = np.asarray(x, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"x must be a real vector of length {n}, got {x!r}") from exc
+        if x.shape not in ((n,), (n, 1), (1, n)):
+            raise ValueError(f"x must be a vector of length {n}, got shape {x.shape}")
+        x = x.ravel()
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"x contains NaN or inf: {x.tolist()}")
+        if not np.any(x):
+            raise ValueError("x must be non-zero: at x = 0 the infimum eps = 0 is not attained "
+                             "(any stabilising gain will do, and u = K x = 0)")
+        return x
+
+    def _run(self, data, form, h):
+        key = id(data)
+        warm = self._last.get(key) if self.warm_start else None
+        try:
+            raw = self._solve(data, h, warm)
+        except Exception as exc:  # a crash inside a solver is a failed solve, not an exception
+            raw = RawResult(None, None, "failed", f"exception: {type(exc).__name__}: {exc}")
+        if raw.y is not None and raw.outcome in ("solved", "inaccurate"):
+            self._last[key] = (raw.y, raw.Z)
+        return raw
+
+    def solve_conic(self, h: np.ndarray) -> RawResult:
+        """Low level: solve the conic program for a right-hand side ``h`` of the full form.
+
+        No certificate and no status rule are applied (see :meth:`solve`); used to check a
+        backend's vectorisation on hand-computable programs.
+        """
+        h = np.asarray(h, dtype=float)
+        if h.shape != (self.form.stack_size,):
+            raise ValueError(f"h must have shape ({self.form.stack_size},), got {h.shape}")
+        return self._run(self._data, self.form, h)
+
+    def solve(self, x, *, M_prev=None) -> LMISolution:
+        """Solve Theorem 1 at state ``x`` (and, for a nesting form, below ``M_prev``)."""
+        t0 = time.perf_counter()
+        x = self._check_state(x)
+        form = self.form
+        theta, s = form.theta(x, M_prev)
+        h = form.rhs(theta)
+        sol = None
+        w = theta[form.theta_slices["w"]][0]
+        if self._data_relaxed is not None and w >= self.relax_rows_above:
+            relaxed = form.relaxed
+            raw = self._run(self._data_relaxed, relaxed, h[form.relaxed_index])
+            if raw.outcome == "infeasible" or raw.y is not None:
+                Z = None if raw.Z is None else form.pad_from_relaxed(raw.Z)
+                raw.Z = Z
+                raw.info["relaxed"] = True
+                cand = make_solution(form, raw, h, s, x, self.name)
+                if cand.status in ("optimal", "infeasible"):
+                    sol = cand
+        if sol is None:
+            raw = self._run(self._data, form, h)
+            sol = make_solution(form, raw, h, s, x, self.name)
+        sol.setup_time = self.setup_time
+        sol.wall_time = time.perf_counter() - t0
+        return sol
+

@@ -1,0 +1,77 @@
+"""Clarabel (native Python API, PSDTriangleConeT cones).
+
+Clarabel solves ``min q^T y  s.t.  b - A y in K``; a PSD cone of size k takes the upper
+triangle of the slack matrix column by column with off-diagonals scaled by sqrt(2)
+(checked by a hand-computable SDP in the tests). With ``b = T h`` and ``A = -T G`` only ``b``
+changes with the state, and the solver object is updated in place (``solver.update(b=...)``)
+instead of being rebuilt.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..formulation.conic import svec_inverse, svec_operator
+from ..solution import RawResult
+from .base import Backend
+
+_OUTCOME = {
+    "Solved": "solved",
+    "AlmostSolved": "inaccurate",
+    "PrimalInfeasible": "infeasible",
+    "AlmostPrimalInfeasible": "infeasible",
+    "MaxIterations": "inaccurate",
+    "MaxTime": "inaccurate",
+    "InsufficientProgress": "inaccurate",
+    "NumericalError": "failed",
+    "DualInfeasible": "failed",
+    "AlmostDualInfeasible": "failed",
+}
+
+#: Defaults. Tolerances tighter than Clarabel's own (1e-8) so that the certificate's 1e-7 and
+#: the 1e-6 gap hold with room. Static regularisation is off: with it on (Clarabel's default)
+#: the CSTR at x0 ends in NumericalError after 15 iterations, or, through CVXPY, "optimal" at
+#: eps = 2075.27, which violates the LMIs (the certified optimum is 2079.31).
+DEFAULTS = {"verbose": False, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10,
+            "static_regularization_enable": False,
+            "presolve_enable": False, "chordal_decomposition_enable": False}
+
+
+class ClarabelBackend(Backend):
+    name = "clarabel"
+    modules = ("clarabel",)
+
+    def _prepare(self, form, options):
+        import clarabel
+
+        settings = clarabel.DefaultSettings()
+        for key, value in {**DEFAULTS, **options}.items():
+            if not hasattr(settings, key):
+                raise ValueError(f"unknown Clarabel option {key!r}")
+            setattr(settings, key, value)
+        T = svec_operator(form, "upper")
+        A = sp.csc_matrix(-(T @ form.G))
+        b0 = T @ form.h0
+        cones = [clarabel.PSDTriangleConeT(b.size) for b in form.blocks]
+        P = sp.csc_matrix((form.n_vars, form.n_vars))
+        return {"clarabel": clarabel, "settings": settings, "T": T, "Tinv": svec_inverse(form, "upper"),
+                "P": P, "q": form.c.copy(), "A": A, "cones": cones, "solver": None, "b0": b0}
+
+    def _solve(self, data, h, warm):
+        b = data["T"] @ h
+        solver = data["solver"]
+        if solver is not None and solver.is_data_update_allowed():
+            solver.update(b=b)
+        else:
+            solver = data["clarabel"].DefaultSolver(data["P"], data["q"], data["A"], b,
+                                                    data["cones"], data["settings"])
+            data["solver"] = solver
+        res = solver.solve()
+        status = str(res.status).split(".")[-1]
+        outcome = _OUTCOME.get(status, "failed")
+        x = np.array(res.x, dtype=float)
+        z = np.array(res.z, dtype=float)
+        y = x if outcome in ("solved", "inaccurate") and np.all(np.isfinite(x)) else None
+        Z = data["Tinv"] @ z if np.all(np.isfinite(z)) else None
+        return RawResult(y=y, Z=Z, outcome=outcome, solver_status=status,
+                         iterations=int(res.iterations), solve_time=float(res.solve_time))

@@ -1,0 +1,280 @@
+"""Backend-neutral conic form of Theorem 1: ``min c^T y  s.t.  mat_b(h(theta) + G y) >= 0``.
+
+The symbolic blocks of :mod:`sdmpc.formulation.lmi` are vectorised (each k x k block as its
+k^2 entries, column-major) and stacked; CasADi Jacobians give the constant sparse matrix G
+(d S / d y) and the right-hand side ``h(theta) = h0 + H theta``. Both are extracted once per
+problem; for a new state only ``theta`` and therefore ``h`` change.
+
+Backends translate the stacked full-matrix representation into their own cone format
+(triangles, scalings) with the sparse operators of :func:`svec_operator`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from ..problem import Problem
+from .lmi import DEFAULT_MARGIN, build_lmis
+
+__all__ = ["ConicForm", "Block", "formulate", "svec_operator"]
+
+
+@dataclass(frozen=True)
+class Block:
+    """One PSD block: its name (e.g. ``"13c[2]"``), kind, size k and offset into the stack."""
+
+    name: str
+    kind: str
+    size: int
+    offset: int
+
+    @property
+    def span(self) -> slice:
+        return slice(self.offset, self.offset + self.size * self.size)
+
+
+def _to_csc(dm: ca.DM) -> sp.csc_matrix:
+    sparsity = dm.sparsity()
+    rows, cols = dm.shape
+    colind = np.array(sparsity.colind(), dtype=np.int64)
+    row = np.array(sparsity.row(), dtype=np.int64)
+    data = np.array(dm.nonzeros(), dtype=float)
+    mat = sp.csc_matrix((data, row, colind), shape=(rows, cols))
+    mat.eliminate_zeros()
+    return mat
+
+
+@dataclass(eq=False)
+class ConicForm:
+    """Theorem 1 (optionally with the nesting block of Algorithm 1) as a conic program.
+
+    ``S(y; theta) = h0 + H theta + G y`` stacked column-major over ``blocks``; every block must
+    be PSD. ``y`` holds the normalised unknowns (see :mod:`sdmpc.formulation.lmi`).
+    """
+
+    problem: Problem
+    c: np.ndarray
+    G: sp.csc_matrix
+    h0: np.ndarray
+    H: sp.csc_matrix
+    blocks: tuple
+    var_slices: dict
+    theta_slices: dict
+    margin: float
+    scale_delta: bool
+    nesting: bool
+    #: the same form without the constraint rows (13b), or None if the problem has none
+    relaxed: "ConicForm | None" = None
+    #: positions of ``relaxed``'s stacked entries inside this form's stack
+    relaxed_index: np.ndarray | None = None
+    _groups: list = field(default_factory=list, repr=False)
+
+    def __post_init__(self):
+        # blocks grouped by size, so that certificates run one batched eigvalsh per size
+        groups = {}
+        for i, b in enumerate(self.blocks):
+            groups.setdefault(b.size, []).append(i)
+        self._groups = [
+            (k, np.array(idx), np.stack([np.arange(self.blocks[i].offset, self.blocks[i].offset + k * k)
+                                         for i in idx]))
+            for k, idx in sorted(groups.items())
+        ]
+
+    # ---------------------------------------------------------------- sizes
+    @property
+    def n(self) -> int:
+        return self.problem.n
+
+    @property
+    def m(self) -> int:
+        return self.problem.m
+
+    @property
+    def n_vars(self) -> int:
+        return self.c.size
+
+    @property
+    def block_sizes(self) -> list:
+        return [b.size for b in self.blocks]
+
+    @property
+    def stack_size(self) -> int:
+        return self.h0.size
+
+    def block(self, name: str) -> Block:
+        for b in self.blocks:
+            if b.name == name:
+                return b
+        raise KeyError(name)
+
+    # ---------------------------------------------------------------- state -> rhs
+    def scale_of(self, x) -> float:
+        return float(np.linalg.norm(x))
+
+    def theta(self, x, M_prev=None) -> tuple[np.ndarray, float]:
+        """Parameter vector (x~, 1/s^2[, M_prev/s^2]) and the scale s = ||x||."""
+        x = np.asarray(x, dtype=float).ravel()
+        s = float(np.linalg.norm(x))
+        parts = [x / s, [1.0 / (s * s)]]
+        if self.nesting:
+            if M_prev is None:
+                raise ValueError("M_prev is required by a form built with nesting=True")
+            parts.append(np.asarray(M_prev, dtype=float).ravel(order="F") / (s * s))
+        elif M_prev is not None:
+            raise ValueError("M_prev given but the form was built without nesting")
+        return np.concatenate(parts), s
+
+    def rhs(self, theta: np.ndarray) -> np.ndarray:
+        return self.h0 + self.H @ theta
+
+    def slack(self, y: np.ndarray, h: np.ndarray) -> np.ndarray:
+        return h + self.G @ y
+
+    # ---------------------------------------------------------------- variables
+    def unpack(self, y: np.ndarray):
+        """Normalised (M, L, N, eps) from the decision vector."""
+        n, m = self.n, self.m
+        yM = y[self.var_slices["M"]]
+        M = np.zeros((n, n))
+        # entries are stored column by column of the upper triangle: (0,0), (0,1), (1,1), ...
+        # which is the lower triangle row by row with the indices swapped
+        cols, rows = np.tril_indices(n)
+        M[rows, cols] = yM
+        M[cols, rows] = yM
+        L = y[self.var_slices["L"]].reshape((m, n), order="F")
+        N = y[self.var_slices["N"]].reshape((2 * n, n), order="F")
+        eps = float(y[self.var_slices["eps"]][0])
+        return M, L, N, eps
+
+    def pack(self, M, L, N, eps) -> np.ndarray:
+        n = self.n
+        cols, rows = np.tril_indices(n)
+        M = np.asarray(M, dtype=float)
+        return np.concatenate([
+            M[rows, cols],
+            np.asarray(L, dtype=float).ravel(order="F"),
+            np.asarray(N, dtype=float).ravel(order="F"),
+            [float(eps)],
+        ])
+
+    # ---------------------------------------------------------------- block views
+    def size_groups(self):
+        """[(k, block indices, stack index array of shape (count, k*k))] grouped by size."""
+        return self._groups
+
+    def block_matrices(self, stacked: np.ndarray) -> list:
+        """Split a stacked vector into its k x k block matrices."""
+        return [stacked[b.span].reshape((b.size, b.size), order="F") for b in self.blocks]
+
+    def stack_matrices(self, mats) -> np.ndarray:
+        return np.concatenate([np.asarray(Z, dtype=float).ravel(order="F") for Z in mats])
+
+    def pad_from_relaxed(self, stacked_relaxed: np.ndarray) -> np.ndarray:
+        """Embed a stacked vector of ``relaxed`` into this form's stack (zeros for 13b blocks)."""
+        out = np.zeros(self.stack_size)
+        out[self.relaxed_index] = stacked_relaxed
+        return out
+
+
+def _extract(problem: Problem, margin: float, scale_delta: bool, nesting: bool,
+             constraint_rows: bool) -> ConicForm:
+    sym = build_lmis(problem, margin=margin, scale_delta=scale_delta, nesting=nesting,
+                     constraint_rows=constraint_rows)
+    vecs, blocks, offset = [], [], 0
+    for name, kind, S in sym.blocks:
+        k = S.shape[0]
+        vecs.append(ca.vec(S))
+        blocks.append(Block(name=name, kind=kind, size=k, offset=offset))
+        offset += k * k
+    g = ca.vertcat(*vecs)
+    # the blocks are affine in (y, theta): the Jacobians are constant, checked here
+    Jy = ca.jacobian(g, sym.y)
+    Jt = ca.jacobian(g, sym.theta)
+    if ca.depends_on(Jy, ca.vertcat(sym.y, sym.theta)) or ca.depends_on(Jt, ca.vertcat(sym.y, sym.theta)):
+        raise RuntimeError("internal error: LMI blocks are not affine in (y, theta)")
+    f = ca.Function("conic", [sym.y, sym.theta], [g, Jy, Jt])
+    zy = np.zeros(sym.y.shape[0])
+    zt = np.zeros(sym.theta.shape[0])
+    g0, Gd, Hd = f(zy, zt)
+    c = np.zeros(sym.y.shape[0])
+    c[sym.var_slices["eps"]] = 1.0
+    form = ConicForm(
+        problem=problem, c=c, G=_to_csc(Gd), h0=np.array(g0.full()).ravel(), H=_to_csc(Hd),
+        blocks=tuple(blocks), var_slices=sym.var_slices, theta_slices=sym.theta_slices,
+        margin=margin, scale_delta=scale_delta, nesting=nesting,
+    )
+    return form
+
+
+def formulate(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta: bool = True,
+              nesting: bool = False) -> ConicForm:
+    """Build the conic form of Theorem 1 for ``problem`` (symbolic assembly, done once).
+
+    Parameters
+    ----------
+    margin : float
+        The strict LMIs (13c), (13d) (and the nesting block) are imposed as ``S >= margin I``
+        in the normalised coordinates; default :data:`sdmpc.formulation.lmi.DEFAULT_MARGIN`.
+    scale_delta : bool
+        Apply the exact delta_max^-1/2 congruence to (13c), (13d) (better conditioning; the
+        feasible set and the optimal eps are unchanged up to the margin's meaning).
+    nesting : bool
+        Add the block ``M_prev - M >= margin I`` of Algorithm 1 (M_prev enters the rhs).
+    """
+    if not isinstance(problem, Problem):
+        raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
+    if not (np.isfinite(margin) and margin >= 0):
+        raise ValueError(f"margin must be a finite number >= 0, got {margin!r}")
+    form = _extract(problem, margin, scale_delta, nesting, constraint_rows=True)
+    if problem.n_constraints:
+        relaxed = _extract(problem, margin, scale_delta, nesting, constraint_rows=False)
+        keep = [b for b in form.blocks if b.kind != "13b"]
+        assert [b.name for b in keep] == [b.name for b in relaxed.blocks]
+        form.relaxed = relaxed
+        form.relaxed_index = np.concatenate([np.arange(b.offset, b.offset + b.size ** 2) for b in keep])
+    return form
+
+
+def svec_operator(form: ConicForm, triangle: str = "upper") -> sp.csr_matrix:
+    """Sparse map from the stacked full blocks to the stacked scaled triangles.
+
+    ``triangle="upper"``: upper triangle, column by column (Clarabel's PSDTriangleConeT);
+    ``triangle="lower"``: lower triangle, column by column (SCS). Off-diagonal entries are
+    scaled by sqrt(2) so that inner products are preserved.
+    """
+    if triangle not in ("upper", "lower"):
+        raise ValueError(f"triangle must be 'upper' or 'lower', got {triangle!r}")
+    rows, cols, vals = [], [], []
+    out = 0
+    r2 = np.sqrt(2.0)
+    for b in form.blocks:
+        k = b.size
+        for j in range(k):
+            rng = range(j + 1) if triangle == "upper" else range(j, k)
+            for i in rng:
+                rows.append(out)
+                cols.append(b.offset + i + j * k)   # column-major position of (i, j)
+                vals.append(1.0 if i == j else r2)
+                out += 1
+    return sp.csr_matrix((vals, (rows, cols)), shape=(out, form.stack_size))
+
+
+def svec_inverse(form: ConicForm, triangle: str = "upper") -> sp.csr_matrix:
+    """Map scaled triangles back to stacked full symmetric blocks (inverse of svec_operator)."""
+    T = svec_operator(form, triangle).tocoo()
+    rows, cols, vals = [], [], []
+    r2 = np.sqrt(2.0)
+    for out, pos, v in zip(T.row, T.col, T.data):
+        b = next(bb for bb in form.blocks if bb.offset <= pos < bb.offset + bb.size ** 2)
+        k = b.size
+        local = pos - b.offset
+        i, j = local % k, local // k
+        if i == j:
+            rows.append(pos); cols.append(out); vals.append(1.0)
+        else:
+            rows.append(pos); cols.append(out); vals.append(1.0 / r2)
+            rows.append(b.offset + j + i * k); cols.append(out); vals.append(1.0 / r2)
+    return sp.csr_matrix((vals, (rows, cols)), shape=(form.stack_size, T.shape[0]))

@@ -1,0 +1,143 @@
+"""The LMIs (13a)-(13d) of Theorem 1 as CasADi expressions, built once per problem.
+
+All blocks are written in the positive-semidefinite convention S(y, theta) >= 0 (the paper's
+"F <= 0" blocks negated) and in the *normalised* coordinates of design.md ("Scale of the
+state"): with s = ||x||, the decision variables are M~ = M / s^2, L~ = L / s^2, N~ = N / s^2,
+eps~ = eps / s^2, the measured state enters as x~ = x / s, and each constraint row (13b)
+carries the constant w = 1 / s^2. Every block is affine in the decision vector y and in the
+parameter vector theta = (x~, w[, M_prev / s^2]), which is what lets a new state change only
+a right-hand side.
+
+Optional exact congruence (``scale_delta``): the rows/columns of (13c), (13d) that carry
+-delta_max M are scaled by delta_max^-1/2, i.e. T = diag(I_2n, delta^-1/2 I_n, I_n, I_m[, delta^-1/2 I_n]).
+T^T F T < 0 iff F < 0, so the feasible set in (M, L, N, eps) is unchanged; only the
+numerical scaling the solver sees (and the meaning of the margin) changes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..problem import Problem
+
+__all__ = ["SymbolicLMIs", "build_lmis", "DEFAULT_MARGIN"]
+
+#: Strict LMIs (13c), (13d) (and the nesting M_{i-1} > M_i of Algorithm 1) are imposed as
+#: ``S >= margin * I`` in the normalised coordinates. The optimum lies on this boundary, so the
+#: reported eps is that of the margin-tightened problem; it approaches the infimum as margin -> 0.
+#: The optimum is sensitive to it: on the CSTR at x0, margin 1e-6 gives eps = 2081.91,
+#: 1e-8 gives 2079.331, 1e-9 gives 2079.3077 and 0 gives 2079.3051 (CVXOPT, all certified),
+#: so the default keeps eps within ~1e-6 relative of the infimum.
+DEFAULT_MARGIN = 1e-9
+
+
+@dataclass
+class SymbolicLMIs:
+    """Symbolic blocks of Theorem 1 for one problem (CasADi SX)."""
+
+    y: ca.SX                 # decision vector: svec-like upper triangle of M, vec(L), vec(N), eps
+    theta: ca.SX             # parameter vector: x~ (n), w (1), [vec(M_prev / s^2) (n*n)]
+    blocks: list             # list of (name, kind, SX matrix S) with S >= 0 required
+    var_slices: dict         # name -> slice into y
+    theta_slices: dict       # name -> slice into theta
+    n: int
+    m: int
+
+
+def _sym_matrix(entries: ca.SX, n: int) -> ca.SX:
+    """Symmetric n x n SX matrix from its n(n+1)/2 upper-triangular entries (column by column)."""
+    M = ca.SX(n, n)
+    k = 0
+    for j in range(n):
+        for i in range(j + 1):
+            M[i, j] = entries[k]
+            M[j, i] = entries[k]
+            k += 1
+    return M
+
+
+def build_lmis(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta: bool = True,
+               nesting: bool = False, constraint_rows: bool = True) -> SymbolicLMIs:
+    """Assemble (13a)-(13d) (and, for Algorithm 1, the nesting block) symbolically."""
+    n, m = problem.n, problem.m
+    n_sym = n * (n + 1) // 2
+    yM = ca.SX.sym("M", n_sym)
+    yL = ca.SX.sym("L", m * n)
+    yN = ca.SX.sym("N", 2 * n * n)
+    yE = ca.SX.sym("eps", 1)
+    y = ca.vertcat(yM, yL, yN, yE)
+    var_slices = {
+        "M": slice(0, n_sym),
+        "L": slice(n_sym, n_sym + m * n),
+        "N": slice(n_sym + m * n, n_sym + m * n + 2 * n * n),
+        "eps": slice(n_sym + m * n + 2 * n * n, n_sym + m * n + 2 * n * n + 1),
+    }
+    M = _sym_matrix(yM, n)
+    L = ca.reshape(yL, m, n)          # column-major, like numpy order="F"
+    N = ca.reshape(yN, 2 * n, n)
+    eps = yE[0]
+
+    x_t = ca.SX.sym("x", n)
+    w = ca.SX.sym("w", 1)
+    theta_parts = [x_t, w]
+    theta_slices = {"x": slice(0, n), "w": slice(n, n + 1)}
+    if nesting:
+        Mprev = ca.SX.sym("Mprev", n * n)
+        theta_parts.append(Mprev)
+        theta_slices["M_prev"] = slice(n + 1, n + 1 + n * n)
+    theta = ca.vertcat(*theta_parts)
+
+    I_n = ca.DM.eye(n)
+    Z = lambda r, c: ca.SX(r, c)  # noqa: E731
+    E1 = ca.vertcat(I_n, ca.DM.zeros(n, n))          # [I; 0]
+    Ed = ca.vertcat(I_n, -I_n)                       # [I; -I]
+    Qi = np.linalg.inv(problem.Q)
+    Ri = np.linalg.inv(problem.R)
+    dmax = problem.delta_max
+    # congruence factor for the rows/columns that carry -delta_max M
+    r = dmax ** -0.5 if scale_delta else 1.0
+    dU = dmax * r          # coefficient of U^T (and N) after the congruence
+    dM = dmax * r * r      # coefficient of M in the scaled diagonal block
+
+    blocks = []
+    # (13a): [[1, x^T], [x, M]] >= 0
+    blocks.append(("13a", "13a", ca.blockcat([[ca.SX(1), x_t.T], [x_t, M]])))
+    # (13b): [[w, c M + d L], [*, M]] >= 0 for every constraint row j
+    if constraint_rows:
+        for j in range(problem.n_constraints):
+            cj = ca.DM(problem.C[j : j + 1, :])
+            dj = ca.DM(problem.D[j : j + 1, :])
+            z = cj @ M + dj @ L
+            blocks.append((f"13b[{j}]", "13b", ca.blockcat([[w, z], [z.T, M]])))
+    for l in range(problem.n_vertices):
+        Al = ca.DM(problem.A[l])
+        Bl = ca.DM(problem.B[l])
+        U = ca.horzcat(Al @ M, Bl @ L)                                   # n x 2n
+        V = E1 @ U + U.T @ E1.T - N @ Ed.T - Ed @ N.T - Ed @ M @ Ed.T    # 2n x 2n
+        W = U.T @ Ed.T + Ed @ U                                          # 2n x 2n
+        ML = ca.vertcat(M, Z(n, n))                                      # [M; 0]
+        LT = ca.vertcat(Z(n, m), L.T)                                    # [0; L^T]
+        # (13c), negated: -[[V + d W, d U^T, [M;0], [0;L^T]], [*, -d M, 0, 0], [*, *, -Q^-1 eps, 0], ...]
+        Fc = ca.blockcat([
+            [V + dmax * W, dU * U.T, ML, LT],
+            [dU * U, -dM * M, Z(n, n), Z(n, m)],
+            [ML.T, Z(n, n), -Qi * eps, Z(n, m)],
+            [LT.T, Z(m, n), Z(m, n), -Ri * eps],
+        ])
+        Fd = ca.blockcat([
+            [V, dU * U.T, ML, LT, dU * N],
+            [dU * U, -dM * M, Z(n, n), Z(n, m), Z(n, n)],
+            [ML.T, Z(n, n), -Qi * eps, Z(n, m), Z(n, n)],
+            [LT.T, Z(m, n), Z(m, n), -Ri * eps, Z(m, n)],
+            [dU * N.T, Z(n, n), Z(n, n), Z(n, m), -dM * M],
+        ])
+        kc, kd = Fc.shape[0], Fd.shape[0]
+        blocks.append((f"13c[{l}]", "13c", -Fc - margin * ca.DM.eye(kc)))
+        blocks.append((f"13d[{l}]", "13d", -Fd - margin * ca.DM.eye(kd)))
+    if nesting:
+        Mp = ca.reshape(Mprev, n, n)
+        blocks.append(("nest", "nest", Mp - M - margin * ca.DM.eye(n)))
+    return SymbolicLMIs(y=y, theta=theta, blocks=blocks, var_slices=var_slices,
+                        theta_slices=theta_slices, n=n, m=m)

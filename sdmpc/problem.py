@@ -1,0 +1,270 @@
+"""The control problem: polytopic vertices, weights, sampling bound and constraint rows.
+
+Everything that enters the LMIs of Theorem 1 is validated here, once, so that the
+formulation, the backends and the simulator may assume well-formed data.
+"""
+from __future__ import annotations
+
+import hashlib
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Problem", "MixedConstraintWarning"]
+
+
+class MixedConstraintWarning(UserWarning):
+    """A constraint row mixes state and input (c_j != 0 and d_j != 0).
+
+    LMI (13b) bounds (c_j + d_j K) eta over the invariant ellipsoid, but between samples the
+    realised quantity is c_j x(tau) + d_j K x(t_k) (two different points), so such a row is
+    guaranteed only at the sampling instants (design.md, "Constraint rows").
+    """
+
+
+def _as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a real matrix, got {value!r}") from exc
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    if arr.ndim == 1:
+        # a scalar per column is ambiguous; a 1-d array is read as a row for C/D, column for B
+        raise ValueError(f"{name} must be a 2-d matrix, got a 1-d array of shape {arr.shape}")
+    if arr.ndim != 2:
+        raise ValueError(f"{name} must be a 2-d matrix, got an array of shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf entries")
+    if shape is not None:
+        rows, cols = shape
+        if (rows is not None and arr.shape[0] != rows) or (cols is not None and arr.shape[1] != cols):
+            want = f"({'?' if rows is None else rows}, {'?' if cols is None else cols})"
+            raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
+    return arr
+
+
+def _as_spd(value, name: str, size: int) -> np.ndarray:
+    arr = np.array(value, dtype=float) if not np.isscalar(value) else np.array([[float(value)]])
+    if arr.ndim == 1:
+        raise ValueError(
+            f"{name} must be a ({size}, {size}) symmetric positive definite matrix, got a 1-d "
+            f"array of shape {arr.shape} (use np.diag for a diagonal weight)"
+        )
+    arr = _as_matrix(arr, name, (size, size))
+    scale = max(1.0, float(np.max(np.abs(arr))))
+    if not np.allclose(arr, arr.T, rtol=0.0, atol=1e-12 * scale):
+        raise ValueError(f"{name} must be symmetric; max |{name} - {name}^T| = {np.max(np.abs(arr - arr.T)):.3g}")
+    arr = 0.5 * (arr + arr.T)
+    lam_min = float(np.linalg.eigvalsh(arr)[0])
+    if lam_min <= 0.0:
+        raise ValueError(f"{name} must be positive definite; its smallest eigenvalue is {lam_min:.3g}")
+    return arr
+
+
+def _as_bounds(value, name: str, size: int) -> np.ndarray:
+    arr = np.atleast_1d(np.array(value, dtype=float)).ravel()
+    if arr.size == 1 and size > 1:
+        arr = np.full(size, arr[0])
+    if arr.size != size:
+        raise ValueError(f"{name} must be a scalar or a vector of length {size}, got {arr.size} entries")
+    if np.any(np.isnan(arr)):
+        raise ValueError(f"{name} contains NaN")
+    if np.any(arr <= 0):
+        raise ValueError(f"{name} must be positive (inf for no bound); got {arr.tolist()}")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """A polytopic sampled-data control problem (Section II of the paper).
+
+    Parameters
+    ----------
+    A : sequence of (n, n) arrays
+        Vertices A_l of the polytope; at least one.
+    B : (n, m) array or sequence of (n, m) arrays
+        Input matrices; one matrix is shared by all vertices.
+    Q, R : symmetric positive definite arrays of shapes (n, n) and (m, m)
+        Weights of the cost J = int x^T Q x + u^T R u.
+    delta_max : float > 0
+        Largest sampling interval the guarantee must cover.
+    C, D : arrays of shapes (n_c, n) and (n_c, m), optional
+        Constraint rows |C x + D u| <= 1 (elementwise). Either may be omitted (zeros).
+    u_max, x_max : scalar or vector, optional
+        Box shortcuts |u_i| <= u_max_i and |x_i| <= x_max_i, appended as rows of C, D.
+        Entries equal to inf add no row.
+    """
+
+    A: tuple
+    B: tuple
+    Q: np.ndarray
+    R: np.ndarray
+    delta_max: float
+    C: np.ndarray | None = None
+    D: np.ndarray | None = None
+    u_max: object = None
+    x_max: object = None
+    # filled in __post_init__
+    n: int = field(init=False)
+    m: int = field(init=False)
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
+
+        A_list = self.A
+        if isinstance(A_list, np.ndarray) and A_list.ndim == 2:
+            A_list = [A_list]
+        try:
+            A_list = list(A_list)
+        except TypeError as exc:
+            raise ValueError("A must be a list of (n, n) vertex matrices") from exc
+        if len(A_list) == 0:
+            raise ValueError("A must contain at least one vertex matrix, got an empty list")
+        A0 = _as_matrix(A_list[0], "A[0]")
+        n = A0.shape[0]
+        if A0.shape != (n, n):
+            raise ValueError(f"A[0] must be square, got shape {A0.shape}")
+        A_arr = tuple(_as_matrix(a, f"A[{i}]", (n, n)) for i, a in enumerate(A_list))
+
+        B_in = self.B
+        if isinstance(B_in, np.ndarray) and B_in.ndim == 2 or (
+            not isinstance(B_in, np.ndarray) and np.ndim(B_in) == 2
+        ):
+            B_list = [B_in] * len(A_arr)
+        else:
+            try:
+                B_list = list(B_in)
+            except TypeError as exc:
+                raise ValueError("B must be an (n, m) matrix or a list of them") from exc
+            if len(B_list) == 1:
+                B_list = B_list * len(A_arr)
+        if len(B_list) != len(A_arr):
+            raise ValueError(
+                f"B must be one (n, m) matrix or one per vertex: got {len(B_list)} matrices for "
+                f"{len(A_arr)} vertices of A"
+            )
+        B0 = _as_matrix(B_list[0], "B[0]", (n, None))
+        m = B0.shape[1]
+        B_arr = tuple(_as_matrix(b, f"B[{i}]", (n, m)) for i, b in enumerate(B_list))
+
+        Q = _as_spd(self.Q, "Q", n)
+        R = _as_spd(self.R, "R", m)
+
+        try:
+            delta_max = float(self.delta_max)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"delta_max must be a positive number, got {self.delta_max!r}") from exc
+        if not np.isfinite(delta_max) or delta_max <= 0:
+            raise ValueError(f"delta_max must be a finite positive number, got {self.delta_max!r}")
+
+        rows_c, rows_d = [], []
+        if self.C is not None or self.D is not None:
+            C = None if self.C is None else _as_matrix(self.C, "C", (None, n))
+            D = None if self.D is None else _as_matrix(self.D, "D", (None, m))
+            n_c = (C if C is not None else D).shape[0]
+            if C is None:
+                C = np.zeros((n_c, n))
+            if D is None:
+                D = np.zeros((n_c, m))
+            if C.shape[0] != D.shape[0]:
+                raise ValueError(f"C and D must have the same number of rows, got {C.shape[0]} and {D.shape[0]}")
+            rows_c.append(C)
+            rows_d.append(D)
+        if self.u_max is not None:
+            u_max = _as_bounds(self.u_max, "u_max", m)
+            for i in np.flatnonzero(np.isfinite(u_max)):
+                d = np.zeros((1, m))
+                d[0, i] = 1.0 / u_max[i]
+                rows_c.append(np.zeros((1, n)))
+                rows_d.append(d)
+            set_("u_max", u_max)
+        if self.x_max is not None:
+            x_max = _as_bounds(self.x_max, "x_max", n)
+            for i in np.flatnonzero(np.isfinite(x_max)):
+                c = np.zeros((1, n))
+                c[0, i] = 1.0 / x_max[i]
+                rows_c.append(c)
+                rows_d.append(np.zeros((1, m)))
+            set_("x_max", x_max)
+        C_all = np.vstack(rows_c) if rows_c else np.zeros((0, n))
+        D_all = np.vstack(rows_d) if rows_d else np.zeros((0, m))
+        zero_rows = np.flatnonzero(~(np.any(C_all != 0, axis=1) | np.any(D_all != 0, axis=1)))
+        if zero_rows.size:
+            raise ValueError(f"constraint rows {zero_rows.tolist()} of C, D are all zero (they bound nothing)")
+        mixed = np.flatnonzero(np.any(C_all != 0, axis=1) & np.any(D_all != 0, axis=1))
+        if mixed.size:
+            warnings.warn(
+                f"constraint rows {mixed.tolist()} mix state and input; the LMI (13b) guarantees "
+                "them only at the sampling instants, not between samples",
+                MixedConstraintWarning,
+                stacklevel=3,
+            )
+
+        set_("A", A_arr)
+        set_("B", B_arr)
+        set_("Q", Q)
+        set_("R", R)
+        set_("delta_max", delta_max)
+        set_("C", C_all)
+        set_("D", D_all)
+        set_("n", n)
+        set_("m", m)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def n_vertices(self) -> int:
+        return len(self.A)
+
+    @property
+    def n_constraints(self) -> int:
+        return self.C.shape[0]
+
+    @property
+    def mixed_rows(self) -> np.ndarray:
+        """Indices of rows with both c_j != 0 and d_j != 0 (guaranteed at samples only)."""
+        return np.flatnonzero(np.any(self.C != 0, axis=1) & np.any(self.D != 0, axis=1))
+
+    def with_delta_max(self, delta_max: float) -> "Problem":
+        """The same problem with another sampling bound (constraint rows kept as they are)."""
+        return Problem(A=list(self.A), B=list(self.B), Q=self.Q, R=self.R, delta_max=delta_max,
+                       C=self.C if self.n_constraints else None,
+                       D=self.D if self.n_constraints else None)
+
+    def without_constraints(self) -> "Problem":
+        """The same dynamics, weights and delta_max with no constraint rows."""
+        return Problem(A=list(self.A), B=list(self.B), Q=self.Q, R=self.R, delta_max=self.delta_max)
+
+    def fingerprint(self) -> str:
+        """A hash of all data that enters the LMIs (used to tie saved tables to a problem)."""
+        h = hashlib.sha256()
+        for arr in (*self.A, *self.B, self.Q, self.R, self.C, self.D, np.array([self.delta_max])):
+            a = np.ascontiguousarray(arr, dtype=np.float64)
+            h.update(str(a.shape).encode())
+            h.update(a.tobytes())
+        return h.hexdigest()
+
+    def to_dict(self) -> dict:
+        """Plain-data description (lists), round-trips through Problem(**d)."""
+        d = {
+            "A": [a.tolist() for a in self.A],
+            "B": [b.tolist() for b in self.B],
+            "Q": self.Q.tolist(),
+            "R": self.R.tolist(),
+            "delta_max": self.delta_max,
+        }
+        if self.n_constraints:
+            d["C"] = self.C.tolist()
+            d["D"] = self.D.tolist()
+        return d
+
+    def constraint_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """|C x + D u| for states and inputs (last axis the vector); shape (..., n_c)."""
+        x = np.asarray(x, dtype=float)
+        u = np.asarray(u, dtype=float)
+        return np.abs(x @ self.C.T + u @ self.D.T)
+
+    def __repr__(self) -> str:
+        return (f"Problem(n={self.n}, m={self.m}, vertices={self.n_vertices}, "
+                f"constraints={self.n_constraints}, delta_max={self.delta_max:g})")

@@ -1,0 +1,147 @@
+"""The result of one solve of Theorem 1, with its numpy certificate and the status rule."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .formulation.certificate import Certificate, FarkasEvidence, certify, check_farkas
+
+__all__ = ["LMISolution", "RawResult", "STATUSES", "make_solution"]
+
+STATUSES = ("optimal", "inaccurate", "infeasible", "failed")
+
+
+@dataclass
+class RawResult:
+    """What a backend returns, before sdmpc's own checks.
+
+    ``outcome`` is the backend's reading of its solver's status: "solved", "inaccurate",
+    "infeasible" or "failed". ``Z`` is the dual (or, when infeasible, the Farkas certificate)
+    as stacked full blocks of the form that was solved.
+    """
+
+    y: np.ndarray | None
+    Z: np.ndarray | None
+    outcome: str
+    solver_status: str
+    iterations: int | None = None
+    solve_time: float = float("nan")
+    info: dict = field(default_factory=dict)
+
+
+@dataclass
+class LMISolution:
+    """Solution of Theorem 1 at a state x, in the original (unnormalised) coordinates.
+
+    ``P = eps * M^-1`` (design.md erratum 1), ``K = L M^-1``, ``gamma = eps``; ``x^T P x <= eps``
+    follows from (13a). ``max_violation`` is the numpy certificate (see
+    :mod:`sdmpc.formulation.certificate`), ``gap`` the recomputed relative duality gap.
+    """
+
+    status: str
+    backend: str
+    x: np.ndarray
+    eps: float = float("nan")
+    M: np.ndarray | None = None
+    L: np.ndarray | None = None
+    N: np.ndarray | None = None
+    K: np.ndarray | None = None
+    P: np.ndarray | None = None
+    max_violation: float = float("inf")
+    worst_block: str = ""
+    scaled_violation: float = float("inf")
+    gap: float | None = None
+    dual_residual: float | None = None
+    strict_slack: float | None = None
+    solver_status: str = ""
+    iterations: int | None = None
+    solve_time: float = float("nan")
+    setup_time: float = float("nan")
+    wall_time: float = float("nan")
+    scale: float = float("nan")
+    relaxed: bool = False
+    farkas: FarkasEvidence | None = None
+    certificate: Certificate | None = field(default=None, repr=False)
+    y: np.ndarray | None = field(default=None, repr=False)
+    Z: np.ndarray | None = field(default=None, repr=False)
+    notes: list = field(default_factory=list)
+
+    @property
+    def gamma(self) -> float:
+        return self.eps
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "optimal"
+
+    @property
+    def message(self) -> str:
+        return "; ".join(self.notes)
+
+    def summary(self) -> str:
+        gap = "n/a" if self.gap is None else f"{self.gap:.1e}"
+        return (f"{self.backend}: {self.status} eps={self.eps:.8g} max_violation={self.max_violation:.2e} "
+                f"gap={gap} iterations={self.iterations} solve_time={self.solve_time * 1e3:.2f} ms")
+
+
+def make_solution(form, raw: RawResult, h: np.ndarray, scale: float, x: np.ndarray,
+                  backend: str) -> LMISolution:
+    """Apply the status rule of design.md to a backend's raw result."""
+    sol = LMISolution(status="failed", backend=backend, x=np.array(x, dtype=float),
+                      solver_status=raw.solver_status, iterations=raw.iterations,
+                      solve_time=raw.solve_time, scale=scale, y=raw.y, Z=raw.Z)
+    if raw.info.get("relaxed"):
+        sol.relaxed = True
+        sol.notes.append("solved without the inactive constraint rows (13b); all rows verified afterwards")
+    if raw.outcome == "infeasible":
+        ev = check_farkas(form, h, raw.Z)
+        sol.farkas = ev
+        if ev.verified:
+            sol.status = "infeasible"
+            sol.notes.append(ev.message)
+        else:
+            sol.status = "failed"
+            sol.notes.append(f"solver reported infeasible ({raw.solver_status}) but its certificate "
+                             f"did not verify: {ev.message}")
+        return sol
+    if raw.y is None:
+        sol.notes.append(f"solver returned no solution ({raw.solver_status})")
+        return sol
+    cert = certify(form, raw.y, h, raw.Z)
+    sol.certificate = cert
+    sol.max_violation = cert.max_violation
+    sol.worst_block = cert.worst_block
+    sol.scaled_violation = cert.scaled_violation
+    sol.gap = cert.gap
+    sol.dual_residual = cert.dual_residual
+    sol.strict_slack = cert.strict_slack
+    if np.isfinite(cert.max_violation):
+        Mt, Lt, Nt, et = form.unpack(raw.y)
+        s2 = scale * scale
+        sol.M, sol.L, sol.N, sol.eps = s2 * Mt, s2 * Lt, s2 * Nt, s2 * et
+        try:
+            sol.K = np.linalg.solve(Mt, Lt.T).T          # K = L M^-1 (M symmetric), scale-free
+            sol.P = et * np.linalg.inv(Mt)               # P = eps M^-1, scale-free
+            sol.P = 0.5 * (sol.P + sol.P.T)
+        except np.linalg.LinAlgError:
+            sol.K = sol.P = None
+    if cert.feasible and cert.gap_ok:
+        sol.status = "optimal"
+        if raw.outcome != "solved":
+            sol.notes.append(f"solver said '{raw.solver_status}' but the certificate and the gap pass")
+    elif cert.feasible and raw.outcome in ("solved", "inaccurate"):
+        sol.status = "inaccurate"
+        sol.notes.append("feasible, but optimality not certified: " + (
+            "no dual returned" if cert.gap is None else
+            f"gap {cert.gap:.2e}, dual residual {cert.dual_residual:.2e}, dual PSD violation "
+            f"{cert.dual_violation:.2e}"))
+    elif raw.outcome in ("solved", "inaccurate"):
+        sol.status = "inaccurate"
+        sol.notes.append(f"certificate fails: violation {cert.max_violation:.2e} in block "
+                         f"{cert.worst_block}, scaled violation {cert.scaled_violation:.2e} "
+                         f"(solver said '{raw.solver_status}')")
+    else:
+        sol.notes.append(f"solver failed ({raw.solver_status}); certificate of its last iterate: "
+                         f"violation {cert.max_violation:.2e} in {cert.worst_block}")
+    return sol

@@ -1,0 +1,23 @@
+import numpy as np
+import pytest
+
+import sdmpc
+
+
+@pytest.fixture(scope="session")
+def cstr():
+    return sdmpc.examples.cstr()
+
+
+@pytest.fixture(scope="session")
+def cstr_form(cstr):
+    return sdmpc.formulate(cstr.problem)
+
+
+@pytest.fixture(scope="session")
+def pendulum():
+    return sdmpc.examples.inverted_pendulum()
+
+
+def core_backends():
+    return [b for b in ("clarabel", "cvxopt") if b in sdmpc.backends.available()]

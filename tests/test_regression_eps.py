@@ -1,0 +1,67 @@
+"""Regression tests of the optimal eps (one of the three things sdmpc's users asked for).
+
+Pinned values and their provenance (2026-12-14, sdmpc 0.1.0, default formulation:
+margin 1e-9 on (13c), (13d) in the normalised coordinates, delta_max congruence on):
+
+* CSTR at x0 = [0.1, 2]:   eps = 2079.3077  — clarabel 0.11.1 (tol 1e-10, static
+  regularisation off) 2079.30771, cvxopt 1.3.3 (LDL, tol 1e-8) 2079.30770; both "optimal",
+  certificate <= 1e-11, recomputed gap <= 1e-10; they agree to 1e-8 relative. With margin 0
+  both give 2079.3051, which matches the SDPA value 2079.3052 recorded in design.md.
+* CSTR at [0.05, 1.0]:    eps = 298.15705  — same backends and settings, agreeing to 1e-6.
+
+The tolerance of the assertions, 1e-4 relative, is the issue's; the backends agree far better.
+"""
+import numpy as np
+import pytest
+
+import sdmpc
+from tests.conftest import core_backends
+
+PINNED = {
+    (0.1, 2.0): 2079.3077,
+    (0.05, 1.0): 298.15705,
+}
+REL_TOL = 1e-4
+
+
+@pytest.fixture(scope="module")
+def solvers(cstr_form):
+    return {b: sdmpc.backends.get(b).setup(cstr_form) for b in core_backends()}
+
+
+@pytest.mark.parametrize("x", list(PINNED))
+def test_cstr_optimal_eps_pinned_and_agreeing(solvers, x):
+    eps = {}
+    for name, solver in solvers.items():
+        sol = solver.solve(x)
+        assert sol.status == "optimal", (name, sol.summary(), sol.notes)
+        assert sol.max_violation <= 1e-7
+        assert sol.gap is not None and sol.gap <= 1e-6
+        eps[name] = sol.eps
+    assert len(eps) >= 2
+    for name, e in eps.items():
+        assert abs(e - PINNED[x]) <= REL_TOL * PINNED[x], (name, e)
+
+
+def test_default_solve_lmi_at_x0(cstr):
+    sol = sdmpc.solve_lmi(cstr.problem, cstr.x0)
+    assert sol.backend == "clarabel" and sol.status == "optimal"
+    assert sol.max_violation <= 1e-7
+    assert sol.gamma == sol.eps
+    assert abs(sol.eps - PINNED[(0.1, 2.0)]) <= REL_TOL * PINNED[(0.1, 2.0)]
+    assert sol.setup_time > 0 and sol.solve_time > 0 and sol.iterations > 0
+
+
+def test_margin_zero_limit_matches_independent_value(cstr):
+    """margin -> 0 gives the infimum 2079.305 that SDPA found independently (design.md)."""
+    sol = sdmpc.solve_lmi(cstr.problem, cstr.x0, backend="cvxopt", margin=0.0)
+    assert sol.status == "optimal"
+    assert abs(sol.eps - 2079.3052) <= 1e-5 * 2079.3052
+
+
+def test_delta_congruence_leaves_eps_unchanged(cstr):
+    """scale_delta is an exact equivalence: same eps at margin 0 (to solver accuracy)."""
+    on = sdmpc.solve_lmi(cstr.problem, cstr.x0, backend="cvxopt", margin=0.0, scale_delta=True)
+    off = sdmpc.solve_lmi(cstr.problem, cstr.x0, backend="cvxopt", margin=0.0, scale_delta=False)
+    assert on.status == off.status == "optimal"
+    assert abs(on.eps - off.eps) <= 1e-6 * on.eps
