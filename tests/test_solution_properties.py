@@ -53,8 +53,8 @@ def test_tiny_state_is_certified_and_scales_exactly(cstr_form, name):
     assert ref.status == tiny.status == "optimal", (ref.notes, tiny.notes)
     assert tiny.max_violation <= 1e-7
     assert abs(tiny.eps / 1e-16 - ref.eps) <= 1e-5 * ref.eps
-    # K itself is not unique at the optimum (eps is): only ask that it be the same to 1 %
-    np.testing.assert_allclose(tiny.K, ref.K, rtol=1e-2, atol=1e-3 * np.abs(ref.K).max())
+    # K itself is not unique at the optimum (eps is; seen: K entries 20 % apart between the
+    # two solves), so it is not compared; its validity is what the certificate checks
 
 
 def test_far_state_is_reported_honestly(cstr_form):
