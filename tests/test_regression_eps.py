@@ -65,3 +65,12 @@ def test_delta_congruence_leaves_eps_unchanged(cstr):
     off = sdmpc.solve_lmi(cstr.problem, cstr.x0, backend="cvxopt", margin=0.0, scale_delta=False)
     assert on.status == off.status == "optimal"
     assert abs(on.eps - off.eps) <= 1e-6 * on.eps
+
+
+def test_repeated_solves_on_one_solver_stay_optimal(solvers):
+    """Solver data is reused across states; solving x0, another state, then x0 again must give
+    the same certified eps (Clarabel 0.11.1's in-place update failed exactly this)."""
+    for name, solver in solvers.items():
+        out = [solver.solve(x) for x in ((0.1, 2.0), (0.05, 1.0), (0.1, 2.0))]
+        assert [s.status for s in out] == ["optimal"] * 3, name
+        assert abs(out[2].eps - out[0].eps) <= 1e-8 * out[0].eps

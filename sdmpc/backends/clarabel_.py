@@ -3,8 +3,8 @@
 Clarabel solves ``min q^T y  s.t.  b - A y in K``; a PSD cone of size k takes the upper
 triangle of the slack matrix column by column with off-diagonals scaled by sqrt(2)
 (checked by a hand-computable SDP in the tests). With ``b = T h`` and ``A = -T G`` only ``b``
-changes with the state, and the solver object is updated in place (``solver.update(b=...)``)
-instead of being rebuilt.
+changes with the state; the matrices, cones and settings are built once (see ``_solve`` for why
+the solver object itself is not updated in place).
 """
 from __future__ import annotations
 
@@ -51,21 +51,19 @@ class ClarabelBackend(Backend):
             setattr(settings, key, value)
         T = svec_operator(form, "upper")
         A = sp.csc_matrix(-(T @ form.G))
-        b0 = T @ form.h0
         cones = [clarabel.PSDTriangleConeT(b.size) for b in form.blocks]
         P = sp.csc_matrix((form.n_vars, form.n_vars))
         return {"clarabel": clarabel, "settings": settings, "T": T, "Tinv": svec_inverse(form, "upper"),
-                "P": P, "q": form.c.copy(), "A": A, "cones": cones, "solver": None, "b0": b0}
+                "P": P, "q": form.c.copy(), "A": A, "cones": cones}
 
     def _solve(self, data, h, warm):
         b = data["T"] @ h
-        solver = data["solver"]
-        if solver is not None and solver.is_data_update_allowed():
-            solver.update(b=b)
-        else:
-            solver = data["clarabel"].DefaultSolver(data["P"], data["q"], data["A"], b,
-                                                    data["cones"], data["settings"])
-            data["solver"] = solver
+        # A fresh solver object per solve, from data built once. Clarabel 0.11.1's in-place
+        # ``solver.update(b=...)`` is not usable here: re-solving the CSTR at x0 after an
+        # update with the *same* b ends in NumericalError after 20 iterations, while a new
+        # object solves it. Construction costs ~2 ms beside a ~50-100 ms solve.
+        solver = data["clarabel"].DefaultSolver(data["P"], data["q"], data["A"], b,
+                                                data["cones"], data["settings"])
         res = solver.solve()
         status = str(res.status).split(".")[-1]
         outcome = _OUTCOME.get(status, "failed")
