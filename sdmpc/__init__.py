@@ -12,11 +12,12 @@ from __future__ import annotations
 from . import backends, examples
 from .backends import BackendUnavailable
 from .formulation import ConicForm, formulate
+from .io import load_example
 from .problem import MixedConstraintWarning, Problem
 from .solution import LMISolution
 
 __all__ = ["Problem", "MixedConstraintWarning", "ConicForm", "formulate", "solve_lmi", "LMISolution",
-           "BackendUnavailable", "backends", "examples"]
+           "BackendUnavailable", "backends", "examples", "load_example"]
 __version__ = "0.1.0"
 
 

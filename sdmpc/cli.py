@@ -1,0 +1,178 @@
+"""The ``sdmpc`` command (also ``python -m sdmpc``).
+
+Exit codes: 0 success; 1 the run found an infeasible or failed problem (e.g. no backend
+certified an optimum); 2 bad usage or bad input.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main", "build_parser"]
+
+EXIT_OK, EXIT_PROBLEM, EXIT_USAGE = 0, 1, 2
+
+
+class UsageError(ValueError):
+    """Bad command-line input (exit code 2)."""
+
+
+# ----------------------------------------------------------------------------- helpers
+def _add_source(p: argparse.ArgumentParser):
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--example", metavar="NAME",
+                     help="a built-in example: cstr, spring-mass, inverted-pendulum (default: cstr)")
+    src.add_argument("--problem", metavar="FILE", help="a problem file (.json or .toml; schema in sdmpc.io)")
+
+
+def _load(args):
+    from . import examples
+    from .io import load_example
+
+    if args.problem:
+        return load_example(args.problem)
+    return examples.get(args.example or "cstr")
+
+
+def _vector(text: str | None, n: int, what: str):
+    if text is None:
+        return None
+    try:
+        v = np.array([float(t) for t in text.split(",")])
+    except ValueError:
+        raise UsageError(f"--{what} must be {n} comma-separated numbers, got {text!r}") from None
+    if v.size != n:
+        raise UsageError(f"--{what} must have {n} entries (the problem has n = {n}), got {v.size}")
+    return v
+
+
+def _fmt(value, spec):
+    if value is None:
+        return "-"
+    if isinstance(value, float) and not np.isfinite(value):
+        return str(value)
+    return format(value, spec)
+
+
+def _print_rows(console, title, columns, rows):
+    """A rich table (plain aligned text when output is not a terminal)."""
+    from rich.table import Table
+
+    table = Table(title=title, show_lines=False)
+    for name, _, justify in columns:
+        table.add_column(name, justify=justify)
+    for r in rows:
+        table.add_row(*[fmt(r) for _, fmt, _ in columns])
+    console.print(table)
+
+
+def _console():
+    from rich.console import Console
+
+    # a pipe or a file gets the full table, not one squeezed into 80 columns
+    return Console(width=None if sys.stdout.isatty() else 160)
+
+
+# ----------------------------------------------------------------------------- compare
+def _cmd_compare(args) -> int:
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from . import backends
+    from .compare import compare_backends
+
+    ex = _load(args)
+    x = _vector(args.state, ex.problem.n, "state")
+    if x is None:
+        if ex.x0 is None:
+            raise UsageError(f"example {ex.name!r} has no x0: give --state")
+        x = ex.x0
+    names = None
+    if args.backends:
+        names = [b.strip().lower() for b in args.backends.split(",") if b.strip()]
+        unknown = [b for b in names if b not in backends.names()]
+        if unknown:
+            raise UsageError(f"--backends: unknown backend(s) {unknown}; known: {backends.names()}")
+    console = _console()
+    with Progress(console=Console(stderr=True), transient=True) as bar:
+        todo = names or backends.names()
+        task = bar.add_task("solving", total=len(todo))
+
+        def progress(name):
+            bar.update(task, description=f"solving with {name}", advance=0)
+            if progress.started:
+                bar.advance(task)
+            progress.started = True
+        progress.started = False
+        result = compare_backends(ex.problem, x, names, repeat=args.repeat, progress=progress)
+        bar.advance(task)
+    out = {"example": ex.name, "problem": ex.problem.fingerprint(), **result.to_dict()}
+
+    cols = [
+        ("backend", lambda r: r["backend"], "left"),
+        ("status", lambda r: r["status"], "left"),
+        ("eps", lambda r: _fmt(r["eps"], ".8g"), "right"),
+        ("rel_dev", lambda r: _fmt(r["rel_dev"], ".1e"), "right"),
+        ("max_viol", lambda r: _fmt(r["max_violation"], ".1e"), "right"),
+        ("scaled_viol", lambda r: _fmt(r["scaled_violation"], ".1e"), "right"),
+        ("gap", lambda r: _fmt(r["gap"], ".1e"), "right"),
+        ("setup ms", lambda r: _fmt(None if r["setup_time"] is None else 1e3 * r["setup_time"], ".1f"), "right"),
+        ("solve ms (med)", lambda r: _fmt(None if r["solve_time"] is None else 1e3 * r["solve_time"], ".1f"), "right"),
+        ("solve ms (min)", lambda r: _fmt(None if r["solve_time_min"] is None else 1e3 * r["solve_time_min"], ".1f"), "right"),
+        ("iter", lambda r: _fmt(r["iterations"], "d"), "right"),
+    ]
+    title = (f"Theorem 1 on {ex.name} at x = {np.array2string(np.asarray(x), precision=4)} "
+             f"(repeat {args.repeat}); best certified eps = {_fmt(result.best_eps, '.8g')}")
+    _print_rows(console, title, cols, result.rows)
+    for r in result.rows:
+        if r["reason"]:
+            console.print(f"  [bold]{r['backend']}[/bold]: {r['reason']}", highlight=False)
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=2, default=float) + "\n")
+        console.print(f"wrote {args.json}")
+    return EXIT_OK if result.any_optimal else EXIT_PROBLEM
+
+
+# ----------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sdmpc",
+        description="Robust sampled-data MPC by LMIs (Raff, Sinz, Allgower): compare SDP backends, "
+                    "simulate closed loops, build off-line tables.",
+        epilog="Exit codes: 0 success, 1 infeasible or failed problem, 2 bad usage or input.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("compare", help="solve Theorem 1 with several SDP backends, side by side",
+                       description="Solve Theorem 1 at one state with several SDP backends and "
+                                   "tabulate status, eps, certificate and times. Exit code 1 when "
+                                   "no backend certified an optimum.")
+    _add_source(p)
+    p.add_argument("--state", metavar="X1,X2,...", help="the state (default: the example's x0)")
+    p.add_argument("--backends", metavar="B1,B2,...",
+                   help="backends to run (default: every known backend; unavailable ones are listed with the reason)")
+    p.add_argument("--repeat", type=int, default=3, metavar="N",
+                   help="solves per backend; times are median and min over them (default 3)")
+    p.add_argument("--json", metavar="OUT", help="also write the results as JSON")
+    p.set_defaults(func=_cmd_compare)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "repeat", 1) is not None and getattr(args, "repeat", 1) < 1:
+        parser.error("--repeat must be >= 1")
+    try:
+        return args.func(args)
+    except ValueError as exc:  # bad input (files, states, options): a clear message, exit 2
+        print(f"sdmpc {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

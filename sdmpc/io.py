@@ -1,0 +1,133 @@
+"""Problem files: a JSON or TOML description of a problem and its example data.
+
+Schema (every matrix is a list of rows; keys not listed are an error, so typos are caught)::
+
+    name            string, optional
+    description     string, optional
+    A               list of (n x n) matrices: the polytope's vertices (at least one)
+    B               an (n x m) matrix shared by all vertices, or a list of them, one per vertex
+    Q, R            (n x n), (m x m) symmetric positive definite weights
+    delta_max       number > 0
+    C, D            optional (n_c x n), (n_c x m) rows of |C x + D u| <= 1
+    u_max, x_max    optional number or list (box shortcuts); "inf" (string) or a huge number for none
+    x0              optional list of n numbers
+    delta_min       optional number in (0, delta_max]
+    offline_states  optional list of n-vectors (Algorithm 1's states, outermost first)
+
+TOML has no null and no inf literal other than ``inf``; both formats accept ``"inf"``.
+Malformed files raise ``ValueError`` naming the file, the field and what was expected.
+"""
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .examples import Example
+from .problem import Problem
+
+__all__ = ["load_example", "save_example", "example_to_dict", "example_from_dict", "FIELDS"]
+
+FIELDS = {"name", "description", "A", "B", "Q", "R", "delta_max", "C", "D", "u_max", "x_max",
+          "x0", "delta_min", "offline_states"}
+_REQUIRED = ("A", "B", "Q", "R", "delta_max")
+
+
+def _inf(value):
+    """Turn "inf" strings (JSON has no inf) into floats, recursively."""
+    if isinstance(value, str) and value.strip().lower() in ("inf", "+inf", "infinity"):
+        return math.inf
+    if isinstance(value, list):
+        return [_inf(v) for v in value]
+    return value
+
+
+def _array(d: dict, key: str, where: str, ndim: int | None = None):
+    value = _inf(d[key])
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: field {key!r} must be numeric (nested lists of numbers), got {d[key]!r}") from exc
+    if ndim is not None and arr.ndim != ndim:
+        shapes = {1: "a list of numbers", 2: "a matrix (list of rows)", 3: "a list of matrices"}
+        raise ValueError(f"{where}: field {key!r} must be {shapes[ndim]}, got an array of shape {arr.shape}")
+    return arr
+
+
+def example_from_dict(d: dict, where: str = "problem") -> Example:
+    """Build an :class:`Example` from the plain-data schema above."""
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: the top level must be an object/table, got {type(d).__name__}")
+    unknown = set(d) - FIELDS
+    if unknown:
+        raise ValueError(f"{where}: unknown field(s) {sorted(unknown)}; allowed: {sorted(FIELDS)}")
+    missing = [k for k in _REQUIRED if k not in d]
+    if missing:
+        raise ValueError(f"{where}: missing required field(s) {missing}")
+    A = _array(d, "A", where, 3)
+    B = _array(d, "B", where)
+    if B.ndim not in (2, 3):
+        raise ValueError(f"{where}: field 'B' must be a matrix or a list of matrices, got shape {B.shape}")
+    kw = dict(A=list(A), B=B if B.ndim == 2 else list(B), Q=_array(d, "Q", where, 2),
+              R=_array(d, "R", where, 2), delta_max=d["delta_max"])
+    for key in ("C", "D"):
+        if key in d:
+            kw[key] = _array(d, key, where, 2)
+    for key in ("u_max", "x_max"):
+        if key in d:
+            kw[key] = _array(d, key, where)
+    try:
+        problem = Problem(**kw)
+        return Example(
+            name=str(d.get("name", Path(where).stem)), problem=problem,
+            x0=_array(d, "x0", where, 1) if "x0" in d else None,
+            offline_states=_array(d, "offline_states", where, 2) if "offline_states" in d else None,
+            delta_min=d.get("delta_min"), description=str(d.get("description", "")),
+        )
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+
+
+def example_to_dict(example: Example) -> dict:
+    """Plain data of an example (the schema above); inverse of :func:`example_from_dict`."""
+    d = {"name": example.name}
+    if example.description:
+        d["description"] = example.description
+    d.update(example.problem.to_dict())
+    if example.x0 is not None:
+        d["x0"] = example.x0.tolist()
+    if example.delta_min is not None:
+        d["delta_min"] = example.delta_min
+    if example.offline_states is not None:
+        d["offline_states"] = example.offline_states.tolist()
+    return d
+
+
+def load_example(path) -> Example:
+    """Read a problem file (``.json`` or ``.toml``) into an :class:`Example`."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"problem file {str(path)!r} does not exist")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".json":
+            data = json.loads(path.read_text())
+        elif suffix == ".toml":
+            data = tomllib.loads(path.read_text())
+        else:
+            raise ValueError(f"problem file {str(path)!r}: expected a .json or .toml file, got {suffix or 'no suffix'!r}")
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"problem file {str(path)!r} is not valid {suffix[1:].upper()}: {exc}") from None
+    return example_from_dict(data, where=str(path))
+
+
+def save_example(example: Example, path) -> Path:
+    """Write an example as JSON (``.json``) — the format :func:`load_example` reads."""
+    path = Path(path)
+    if path.suffix.lower() != ".json":
+        raise ValueError(f"save_example writes JSON: path must end in .json, got {str(path)!r}")
+    path.write_text(json.dumps(example_to_dict(example), indent=2) + "\n")
+    return path

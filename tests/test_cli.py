@@ -1,0 +1,50 @@
+"""The sdmpc command: through main() in process, and once through the real entry point."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from sdmpc.cli import main
+
+
+def test_compare_json_matches_the_run(tmp_path, capsys):
+    out = tmp_path / "c.json"
+    rc = main(["compare", "--example", "cstr", "--backends", "clarabel,cvxopt", "--repeat", "1",
+               "--json", str(out)])
+    assert rc == 0
+    data = json.loads(out.read_text())
+    rows = {r["backend"]: r for r in data["backends"]}
+    assert set(rows) == {"clarabel", "cvxopt"}
+    for r in rows.values():
+        assert r["status"] == "optimal" and abs(r["eps"] - 2079.3077) < 0.2
+        for key in ("rel_dev", "max_violation", "setup_time", "solve_time", "solve_time_min", "iterations"):
+            assert r[key] is not None
+    assert min(r["rel_dev"] for r in rows.values()) == 0.0
+    printed = capsys.readouterr().out
+    for r in rows.values():
+        assert r["backend"] in printed and f"{r['eps']:.8g}" in printed
+
+
+def test_infeasible_state_exit_code_1(capsys):
+    assert main(["compare", "--state", "100,1000", "--backends", "cvxopt", "--repeat", "1"]) == 1
+    assert "infeasible" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["compare", "--state", "1,2,3"], "--state must have 2 entries"),
+    (["compare", "--state", "a,b"], "--state must be 2 comma-separated numbers"),
+    (["compare", "--backends", "nope"], "unknown backend"),
+    (["compare", "--example", "nope"], "unknown example"),
+    (["compare", "--problem", "missing.json"], "does not exist"),
+])
+def test_bad_input_exit_code_2(argv, msg, capsys):
+    assert main(argv) == 2
+    assert msg in capsys.readouterr().err
+
+
+def test_entry_point_and_python_m():
+    r = subprocess.run([sys.executable, "-m", "sdmpc", "compare", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "--backends" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "sdmpc", "compare", "--repeat", "0"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--repeat" in r.stderr
