@@ -12,12 +12,14 @@ from __future__ import annotations
 from . import backends, examples
 from .backends import BackendUnavailable
 from .formulation import ConicForm, formulate
+from .feasibility import bisect_feasible, certified_feasibility, max_sampling_interval
 from .io import load_example
 from .problem import MixedConstraintWarning, Problem
 from .solution import LMISolution
 
 __all__ = ["Problem", "MixedConstraintWarning", "ConicForm", "formulate", "solve_lmi", "LMISolution",
-           "BackendUnavailable", "backends", "examples", "load_example"]
+           "BackendUnavailable", "backends", "examples", "load_example",
+           "max_sampling_interval", "bisect_feasible", "certified_feasibility"]
 __version__ = "0.1.0"
 
 

@@ -137,6 +137,31 @@ def _cmd_compare(args) -> int:
     return EXIT_OK if result.any_optimal else EXIT_PROBLEM
 
 
+# ----------------------------------------------------------------------------- masi
+def _cmd_masi(args) -> int:
+    from .feasibility import max_sampling_interval
+
+    ex = _load(args)
+    x0 = None
+    if not args.stabilisability:
+        x0 = _vector(args.state, ex.problem.n, "state")
+        x0 = ex.x0 if x0 is None else x0
+    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    res = max_sampling_interval(ex.problem, x0, lo=args.lo, hi=args.hi, rtol=args.rtol, backends=backends)
+    what = "(13c), (13d) alone (stabilisability)" if x0 is None else \
+        f"Theorem 1 at x0 = {np.array2string(np.asarray(x0), precision=4)}"
+    print(f"{ex.name}: largest delta_max with {what} certified feasible:")
+    print(f"  {res.describe()}")
+    for v in res.history:
+        print(f"    delta_max = {v.parameter:.6g}: {v.describe()}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({
+            "example": ex.name, "x0": None if x0 is None else np.asarray(x0).tolist(),
+            "value": res.value, "upper": res.upper, "upper_verdict": res.upper_verdict,
+            "history": [{"delta_max": v.parameter, "verdict": v.verdict} for v in res.history]}, indent=2) + "\n")
+    return EXIT_OK if res.value is not None else EXIT_PROBLEM
+
+
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -159,6 +184,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="solves per backend; times are median and min over them (default 3)")
     p.add_argument("--json", metavar="OUT", help="also write the results as JSON")
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("masi", help="largest sampling interval for which Theorem 1 is certified feasible",
+                       description="Certified bisection on delta_max: feasibility from a numpy-checked "
+                                   "certificate, infeasibility from a numpy-checked Farkas certificate. "
+                                   "Exit code 1 when not even --lo is certified feasible.")
+    _add_source(p)
+    p.add_argument("--state", metavar="X1,X2,...", help="the state for (13a), (13b) (default: the example's x0)")
+    p.add_argument("--stabilisability", action="store_true",
+                   help="(13c), (13d) alone with M >= I: no state, no constraint rows")
+    p.add_argument("--lo", type=float, default=None, help="lower end (default 1e-4 delta_max)")
+    p.add_argument("--hi", type=float, default=None, help="upper end (default 10 delta_max)")
+    p.add_argument("--rtol", type=float, default=1e-3, help="relative width of the final bracket (default 1e-3)")
+    p.add_argument("--backends", default="clarabel,cvxopt", metavar="B1,B2",
+                   help="backends tried in order at each point (default clarabel,cvxopt)")
+    p.add_argument("--json", metavar="OUT", help="also write the result as JSON")
+    p.set_defaults(func=_cmd_masi)
     return parser
 
 
@@ -172,6 +213,9 @@ def main(argv=None) -> int:
     except ValueError as exc:  # bad input (files, states, options): a clear message, exit 2
         print(f"sdmpc {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
+        sys.stderr.close()
+        return EXIT_OK
 
 
 if __name__ == "__main__":  # pragma: no cover
