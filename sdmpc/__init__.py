@@ -14,12 +14,13 @@ from .backends import BackendUnavailable
 from .formulation import ConicForm, formulate
 from .feasibility import bisect_feasible, certified_feasibility, max_sampling_interval
 from .io import load_example
+from .mpc.offline import OfflineMPC
 from .problem import MixedConstraintWarning, Problem
 from .solution import LMISolution
 
 __all__ = ["Problem", "MixedConstraintWarning", "ConicForm", "formulate", "solve_lmi", "LMISolution",
            "BackendUnavailable", "backends", "examples", "load_example",
-           "max_sampling_interval", "bisect_feasible", "certified_feasibility"]
+           "max_sampling_interval", "bisect_feasible", "certified_feasibility", "OfflineMPC"]
 __version__ = "0.1.0"
 
 

@@ -1,0 +1,302 @@
+"""Off-line MPC (Algorithm 1): nesting, certificates, look-up, persistence, errors."""
+import zipfile
+
+import numpy as np
+import pytest
+
+import sdmpc
+from sdmpc.formulation import TOL_SCALED_VIOLATION, TOL_VIOLATION
+from sdmpc.mpc import offline as offline_mod
+from sdmpc.mpc.offline import FORMAT_VERSION, OfflineBuildError, OfflineMPC, OutsideTableError
+
+
+@pytest.fixture(scope="module")
+def cstr_table(cstr):
+    return OfflineMPC.build(cstr.problem, cstr.offline_states, backend="clarabel")
+
+
+@pytest.fixture(scope="module")
+def pendulum_table(pendulum):
+    return OfflineMPC.build(pendulum.problem, pendulum.offline_states, backend="clarabel")
+
+
+# ------------------------------------------------------------------ Algorithm 1
+@pytest.mark.parametrize("name", ["cstr_table", "pendulum_table"])
+def test_nesting_is_positive_definite(name, request):
+    tab = request.getfixturevalue(name)
+    assert tab.M_inv.shape == (10, 2, 2) and tab.eps.shape == (10,)
+    for i in range(1, len(tab)):
+        D = tab.M[i - 1] - tab.M[i]
+        # strict nesting in the original coordinates (the nest block sees M_prev / s^2)
+        np.linalg.cholesky(D)
+        assert np.linalg.eigvalsh(D)[0] > 0
+    # the ellipsoids shrink, and so does eps
+    assert np.all(np.diff(tab.eps) < 0)
+
+
+@pytest.mark.parametrize("name", ["cstr_table", "pendulum_table"])
+def test_every_entry_is_certified(name, request):
+    tab = request.getfixturevalue(name)
+    # recomputed from the stored matrices, independent of the build's own bookkeeping
+    certs = tab.recertify()
+    assert len(certs) == len(tab)
+    for i, c in enumerate(certs):
+        assert c.max_violation <= TOL_VIOLATION, (i, c.worst_block, c.max_violation)
+        assert c.scaled_violation <= TOL_SCALED_VIOLATION, (i, c.scaled_violation)
+        if i > 0:
+            assert "nest" in c.block_violations
+    assert np.all(tab.certificates["gap"] <= 1e-6)
+    # K = L M^-1 and M_inv = M^-1 as stored
+    np.testing.assert_allclose(tab.K @ tab.M, tab.L, rtol=1e-9, atol=1e-12 * np.abs(tab.L).max())
+    np.testing.assert_allclose(np.einsum("kij,kjl->kil", tab.M_inv, tab.M),
+                               np.broadcast_to(np.eye(2), (10, 2, 2)), atol=1e-8)
+
+
+def test_cstr_x0_lies_in_first_ellipsoid(cstr, cstr_table):
+    q = cstr_table.values(cstr.x0)
+    # Clarabel, default margin 1e-9, 2026-12-14: x0^T M_1^-1 x0 = 0.72099 (cvxopt fails at x_1)
+    assert q[0] < 1.0
+    assert q[0] == pytest.approx(0.72099, abs=1e-4)
+    assert cstr_table.index(cstr.x0) >= 0
+
+
+def test_each_offline_state_is_in_its_own_ellipsoid(cstr_table, pendulum_table):
+    for tab in (cstr_table, pendulum_table):
+        idx = tab.index(tab.states)
+        assert np.all(idx >= np.arange(len(tab)))
+        assert np.all(tab.certificates["boundary"] <= 1 + tab.tol)
+
+
+# ------------------------------------------------------------------ look-up
+def _reference_index(tab, x):
+    """Algorithm 1, step 2, literally: the largest i with x^T M_i^-1 x <= 1 (+ tol)."""
+    best = -1
+    for i in range(len(tab)):
+        if x @ tab.M_inv[i] @ x <= 1 + tab.tol:
+            best = i
+    return best
+
+
+def test_lookup_matches_the_definition(cstr_table):
+    tab = cstr_table
+    rng = np.random.default_rng(1)
+    # states spread over all rings of the table: radii from 1e-4 to 0.2 in x1, 15 in x2
+    X = rng.uniform(-1, 1, (400, 2)) * np.array([0.2, 15.0]) * 10 ** rng.uniform(-3, 0, (400, 1))
+    ref = np.array([_reference_index(tab, x) for x in X])
+    inside = ref >= 0
+    assert inside.sum() > 200 and len(set(ref[inside])) == len(tab)   # every ring is hit
+    Xin = X[inside]
+    idx = tab.index(Xin)
+    np.testing.assert_array_equal(idx, ref[inside])
+    for x, i in zip(Xin[:50], idx[:50]):
+        assert tab.index(x) == i and isinstance(tab.index(x), int)
+        np.testing.assert_array_equal(tab(x), tab.K[i] @ x)
+    U = tab(Xin)
+    np.testing.assert_allclose(U, np.einsum("bij,bj->bi", tab.K[idx], Xin), rtol=1e-14, atol=0)
+
+
+def test_records_and_reset(cstr, cstr_table):
+    tab = cstr_table
+    tab.reset()
+    tab(cstr.x0)
+    tab(0.5 * tab.states[-1])
+    assert [r["index"] for r in tab.records] == [tab.index(cstr.x0), len(tab) - 1]
+    assert all(r["source"] == "table" for r in tab.records)
+    tab.reset()
+    assert tab.records == []
+
+
+def test_outside_first_ellipsoid_is_an_error(cstr_table):
+    x = np.array([0.3, 0.0])
+    value = float(x @ cstr_table.M_inv[0] @ x)
+    assert value > 1
+    with pytest.raises(OutsideTableError, match=r"outside the first ellipsoid.*x\^T M_0\^-1 x = 4\.59") as exc:
+        cstr_table(x)
+    assert exc.value.value == pytest.approx(value)
+    assert isinstance(exc.value, ValueError)
+    X = np.array([[0.01, 0.0], [0.3, 0.0], [0.5, 0.0]])
+    with pytest.raises(OutsideTableError, match=r"row 1 of the batch \(2 rows outside\)"):
+        cstr_table.index(X)
+    with pytest.raises(ValueError, match="NaN"):
+        cstr_table.index([np.nan, 0.0])
+    with pytest.raises(ValueError, match=r"shape \(2,\) or \(N, 2\)"):
+        cstr_table.index([1.0, 2.0, 3.0])
+
+
+def test_outside_falls_back_to_an_online_solve(cstr):
+    p = cstr.problem
+    tab = OfflineMPC.build(p, cstr.offline_states[:2], outside="online")
+    x = np.array([0.15, 0.0])                      # just outside E_0 (built at [0.14, 0])
+    assert tab.values(x)[0] > 1
+    assert tab.index(x) == -1
+    np.testing.assert_array_equal(tab.index(np.array([x, cstr.offline_states[1]])), [-1, 1])
+    tab.reset()
+    u = tab(x)
+    sol = sdmpc.solve_lmi(p, x)
+    np.testing.assert_allclose(u, sol.K @ x, rtol=1e-6)
+    rec = tab.records[-1]
+    assert rec["source"] == "online" and rec["index"] == -1 and rec["status"] == "optimal"
+    assert rec["eps"] == pytest.approx(sol.eps, rel=1e-6)
+
+
+# ------------------------------------------------------------------ build errors
+def test_precheck_names_the_point_and_value(cstr):
+    with pytest.raises(ValueError, match=r"states\[1\] = \[0\.2, 0\. *\] is not strictly inside "
+                                         r"the ellipsoid of states\[0\]: x\^T M_0\^-1 x = 2\.0\d+"):
+        OfflineMPC.build(cstr.problem, [[0.14, 0.0], [0.2, 0.0]])
+
+
+def test_infeasible_first_step_stops_the_build(pendulum):
+    # |x1| <= 1.5 and (13a) put x inside an ellipsoid within the constraint: [3, 0] is infeasible
+    with pytest.raises(OfflineBuildError, match=r"step 0 .* is infeasible.*Farkas certificate verified") as exc:
+        OfflineMPC.build(pendulum.problem, [[3.0, 0.0], [1.0, 0.0]])
+    assert exc.value.index == 0
+    assert exc.value.solution.status == "infeasible" and exc.value.solution.farkas.verified
+    np.testing.assert_array_equal(exc.value.state, [3.0, 0.0])
+
+
+def test_uncertified_later_step_stops_the_build(pendulum, monkeypatch):
+    base = sdmpc.backends.get("clarabel")
+    calls = {"n": 0}
+
+    class FailingSecondNestedSolve(base):
+        def _solve(self, data, h, warm):
+            raw = super()._solve(data, h, warm)
+            if self.form.nesting:
+                calls["n"] += 1
+                if calls["n"] == 2:
+                    # no iterate: a certificate that passes would overrule a "failed" status
+                    raw.y, raw.Z = None, None
+                    raw.outcome, raw.solver_status = "failed", "NumericalError (injected)"
+            return raw
+
+    monkeypatch.setattr(offline_mod._backends, "get", lambda name: FailingSecondNestedSolve)
+    with pytest.raises(OfflineBuildError, match=r"step 2 of Algorithm 1 \(states\[2\] = \[0\.6, 0\. *\]\) "
+                                                r"is failed.*NumericalError \(injected\)") as exc:
+        OfflineMPC.build(pendulum.problem, pendulum.offline_states[:4])
+    assert exc.value.index == 2 and exc.value.solution.status == "failed"
+
+
+@pytest.mark.parametrize("states, match", [
+    ([0.1, 0.0], r"states must have shape \(n_e, 2\)"),
+    (np.zeros((0, 2)), r"states must have shape \(n_e, 2\)"),
+    ([[0.1, 0.0], [0.0, 0.0]], r"states\[1\] is zero"),
+    ([[0.1, np.inf]], "NaN or inf"),
+    ([["a", "b"]], "real array"),
+])
+def test_build_rejects_bad_states(cstr, states, match):
+    with pytest.raises(ValueError, match=match):
+        OfflineMPC.build(cstr.problem, states)
+
+
+def test_build_rejects_bad_options(cstr):
+    with pytest.raises(ValueError, match="outside must be one of"):
+        OfflineMPC.build(cstr.problem, cstr.offline_states[:1], outside="ignore")
+    with pytest.raises(ValueError, match="tol must be"):
+        OfflineMPC.build(cstr.problem, cstr.offline_states[:1], tol=-1.0)
+    with pytest.raises(ValueError, match="problem must be an sdmpc.Problem"):
+        OfflineMPC.build("cstr", cstr.offline_states[:1])
+    with pytest.raises(sdmpc.BackendUnavailable, match="nosuchsolver"):
+        OfflineMPC.build(cstr.problem, cstr.offline_states[:1], backend="nosuchsolver")
+
+
+# ------------------------------------------------------------------ persistence
+def test_save_load_round_trip_gives_identical_controls(cstr, cstr_table, tmp_path):
+    path = cstr_table.save(tmp_path / "table.npz")
+    for loaded in (OfflineMPC.load(path, problem=cstr.problem), OfflineMPC.load(path)):
+        assert loaded.problem.fingerprint() == cstr.problem.fingerprint()
+        for name in ("M_inv", "K", "eps", "M", "L", "N", "states"):
+            np.testing.assert_array_equal(getattr(loaded, name), getattr(cstr_table, name))
+        X = cstr_table.states * 0.999
+        np.testing.assert_array_equal(loaded(X), cstr_table(X))
+        for x in X:
+            np.testing.assert_array_equal(loaded(x), cstr_table(x))
+        assert loaded.tol == cstr_table.tol and loaded.margin == cstr_table.margin
+
+
+def test_load_refuses_another_problem(cstr, cstr_table, tmp_path):
+    path = cstr_table.save(tmp_path / "table.npz")
+    other = cstr.problem.with_delta_max(0.05)
+    with pytest.raises(ValueError, match=r"different problem \(differs in delta_max \(0\.1 vs 0\.05\)\)"):
+        OfflineMPC.load(path, problem=other)
+    with pytest.raises(ValueError, match=r"differs in dimensions"):
+        OfflineMPC.load(path, problem=sdmpc.examples.spring_mass(k_max=2.0).problem)
+
+
+def _rewrite(path, out, **changes):
+    with np.load(path) as z:
+        d = {k: z[k] for k in z.files}
+    d.update(changes)
+    with open(out, "wb") as fh:
+        np.savez(fh, **d)
+    return out
+
+
+def test_load_refuses_wrong_version_and_corrupted_files(cstr_table, tmp_path):
+    path = cstr_table.save(tmp_path / "table.npz")
+    v2 = _rewrite(path, tmp_path / "v2.npz", version=np.array(FORMAT_VERSION + 1))
+    with pytest.raises(ValueError, match=rf"format version {FORMAT_VERSION + 1} is not supported"):
+        OfflineMPC.load(v2)
+    # a valid npz whose eps was edited: the checksum catches it
+    with np.load(path) as z:
+        eps = z["eps"].copy()
+    eps[3] *= 1.0001
+    edited = _rewrite(path, tmp_path / "edited.npz", eps=eps)
+    with pytest.raises(ValueError, match="corrupted: its checksum"):
+        OfflineMPC.load(edited)
+    # flipped bytes inside the zip members, and a truncated file
+    raw = bytearray(path.read_bytes())
+    mid = len(raw) // 2
+    raw[mid:mid + 16] = bytes(16)
+    (tmp_path / "flipped.npz").write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match="corrupted|not a readable"):
+        OfflineMPC.load(tmp_path / "flipped.npz")
+    (tmp_path / "short.npz").write_bytes(path.read_bytes()[:200])
+    with pytest.raises(ValueError, match="not a readable sdmpc off-line table"):
+        OfflineMPC.load(tmp_path / "short.npz")
+    # an npz that is not a table
+    np.savez(tmp_path / "other.npz", a=np.arange(3))
+    with pytest.raises(ValueError, match="is not an sdmpc off-line table"):
+        OfflineMPC.load(tmp_path / "other.npz")
+    with pytest.raises(FileNotFoundError):
+        OfflineMPC.load(tmp_path / "missing.npz")
+    assert zipfile.is_zipfile(path)
+
+
+def test_saved_arrays_are_plain(cstr_table, tmp_path):
+    # portable: loads without pickle and holds the documented entries
+    path = cstr_table.save(tmp_path / "t.npz")
+    with np.load(path, allow_pickle=False) as z:
+        assert str(z["format"]) == "sdmpc.offline-table" and int(z["version"]) == FORMAT_VERSION
+        assert {"states", "M", "M_inv", "L", "K", "N", "eps", "fingerprint", "problem_json",
+                "checksum"} <= set(z.files)
+
+
+# ------------------------------------------------------------------ figure
+def test_plot_ellipsoids_writes_a_png(cstr_table, tmp_path):
+    from sdmpc.plot_offline import ellipse_points, plot_ellipsoids
+    X = np.array([[0.1, 2.0], [0.05, 1.0], [0.0, 0.0]])
+    fig = plot_ellipsoids(cstr_table, [X], labels=["path"], path=tmp_path / "e.png")
+    assert (tmp_path / "e.png").stat().st_size > 10_000
+    ax = fig.axes[0]
+    assert len(ax.lines) == len(cstr_table) + 2
+    # the drawn boundary is the ellipsoid's: x^T M^-1 x = 1 on every point
+    pts = ellipse_points(cstr_table.M[4])
+    np.testing.assert_allclose(np.einsum("bi,ij,bj->b", pts, cstr_table.M_inv[4], pts), 1.0, rtol=1e-9)
+    with pytest.raises(ValueError, match="dims must be two different indices"):
+        plot_ellipsoids(cstr_table, dims=(0, 0))
+    with pytest.raises(ValueError, match="labels must have one entry per trajectory"):
+        plot_ellipsoids(cstr_table, [X], labels=["a", "b"])
+
+
+def test_projection_of_a_four_state_ellipsoid():
+    from sdmpc.plot_offline import ellipse_points
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((4, 4))
+    M = A @ A.T + np.eye(4)
+    pts = ellipse_points(M, np.eye(4)[[1, 3]])
+    # the shadow of E on the (x2, x4) plane: max over E of a^T x is sqrt(a^T M a)
+    for a in (np.array([1.0, 0.0]), np.array([0.6, -0.8])):
+        full = np.zeros(4)
+        full[[1, 3]] = a
+        assert np.max(pts @ a) == pytest.approx(np.sqrt(full @ M @ full), rel=1e-3)
