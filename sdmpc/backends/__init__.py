@@ -16,6 +16,10 @@ __all__ = ["Backend", "BackendUnavailable", "get", "available", "names", "reason
 _REGISTRY = {
     "clarabel": ("clarabel_", "ClarabelBackend"),
     "cvxopt": ("cvxopt_", "CvxoptBackend"),
+    "scs": ("scs_", "ScsBackend"),
+    "sdpa": ("sdpa_", "SdpaBackend"),
+    "cvxpy": ("cvxpy_", "CvxpyBackend"),
+    "mosek": ("mosek_", "MosekBackend"),
 }
 
 

@@ -1,0 +1,100 @@
+"""SCS (native Python API, ``scs.SCS`` object built once).
+
+SCS solves ``min c^T y  s.t.  A y + s = b,  s in K``; a PSD cone of size k takes the *lower*
+triangle of the slack matrix column by column with off-diagonals scaled by sqrt(2)
+(``svec_operator(form, "lower")``, checked by the hand-computable SDP in the tests). With
+``b = T h`` and ``A = -T G`` only ``b`` changes with the state: the SCS object (and its
+factorisation) is built once per form and updated with ``solver.update(b=...)``.
+
+SCS is a first-order (ADMM) method. On the badly conditioned CSTR it does not converge: at
+100 000 iterations (~25 s here) it stops "solved (inaccurate - reached max_iters)" at
+eps = 303.7 (20 000: 202.5; 2 000: 26.9) while the certified optimum is 2079.31
+(design.md recorded the same at 200 000), and the numpy certificate rejects the point. The iteration cap and the tolerances are options
+(``max_iters``, ``eps_abs``, ``eps_rel``, ``eps_infeas``, ``time_limit_secs``, ...); tests use
+a small cap. ``warm_start=True`` restarts SCS from the previous (y, Z) with the slack
+recomputed for the new right-hand side.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..formulation.conic import svec_inverse, svec_operator
+from ..solution import RawResult
+from .base import Backend
+
+#: SCS ``status_val`` -> sdmpc outcome. Infeasibility claims (also "inaccurate" ones) are
+#: passed on: the Farkas check in numpy decides whether they stand.
+_OUTCOME = {
+    1: "solved",
+    2: "inaccurate",       # solved_inaccurate, e.g. "reached max_iters"
+    -2: "infeasible",
+    -7: "infeasible",      # infeasible_inaccurate
+    -1: "failed",          # unbounded: the objective eps >= 0 cannot be
+    -6: "failed",          # unbounded_inaccurate
+    -3: "failed",          # indeterminate
+    -4: "failed",          # failure
+    -5: "failed",          # interrupted
+}
+
+#: Defaults. Tolerances far below SCS's own (1e-4) because the certificate asks for 1e-7;
+#: the cap keeps a non-converging solve (the CSTR) to ~25 s. Lower it for quick runs.
+DEFAULTS = {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "eps_infeas": 1e-9,
+            "max_iters": 100_000}
+#: settings of SCS 3.x accepted here (SCS raises TypeError on others; we say ValueError)
+SETTINGS = ("verbose", "normalize", "scale", "adaptive_scale", "rho_x", "max_iters", "eps_abs",
+            "eps_rel", "eps_infeas", "alpha", "time_limit_secs", "acceleration_lookback",
+            "acceleration_interval", "write_data_filename", "log_csv_filename", "use_indirect")
+
+
+class ScsBackend(Backend):
+    name = "scs"
+    modules = ("scs",)
+
+    def _prepare(self, form, options):
+        import scs
+
+        unknown = sorted(set(options) - set(SETTINGS))
+        if unknown:
+            raise ValueError(f"unknown SCS option {unknown[0]!r} (known: {', '.join(SETTINGS)})")
+        settings = {**DEFAULTS, **options}
+        if int(settings["max_iters"]) < 1:
+            raise ValueError(f"max_iters must be a positive integer, got {settings['max_iters']!r}")
+        settings["max_iters"] = int(settings["max_iters"])
+        T = svec_operator(form, "lower")
+        A = sp.csc_matrix(-(T @ form.G))
+        b0 = T @ form.h0
+        cone = {"s": [b.size for b in form.blocks]}
+        # built once: SCS factorises [rho_x I, A^T; A, -I] here; a new state only updates b
+        solver = scs.SCS({"A": A, "b": b0, "c": form.c.copy()}, cone, **settings)
+        return {"solver": solver, "T": T, "Tinv": svec_inverse(form, "lower"), "A": A}
+
+    def _solve(self, data, h, warm):
+        T = data["T"]
+        b = T @ h
+        solver = data["solver"]
+        solver.update(b=b)
+        t0 = time.perf_counter()
+        if warm is not None:
+            y_prev, Z_prev = warm
+            # slack of the previous point for the *new* right-hand side: s = b - A y
+            s_prev = b - data["A"] @ y_prev
+            z_prev = T @ Z_prev if Z_prev is not None else np.zeros_like(b)
+            res = solver.solve(warm_start=True, x=y_prev, y=z_prev, s=s_prev)
+        else:
+            res = solver.solve(warm_start=False)
+        elapsed = time.perf_counter() - t0
+        info = res["info"]
+        code = int(info["status_val"])
+        outcome = _OUTCOME.get(code, "failed")
+        x = np.asarray(res["x"], dtype=float)
+        z = np.asarray(res["y"], dtype=float)
+        y = x if outcome in ("solved", "inaccurate") and np.all(np.isfinite(x)) else None
+        # the dual (or, when infeasible, the Farkas certificate) as stacked full blocks
+        Z = data["Tinv"] @ z if np.all(np.isfinite(z)) else None
+        return RawResult(y=y, Z=Z, outcome=outcome, solver_status=str(info["status"]),
+                         iterations=int(info["iter"]), solve_time=elapsed,
+                         info={"scs_gap": float(info["gap"]), "res_pri": float(info["res_pri"]),
+                               "res_dual": float(info["res_dual"])})

@@ -1,0 +1,253 @@
+"""SDPA through sdpa-python (import name ``sdpap``), with an optional multiple-precision mode.
+
+SDPAP takes a conic program in CLP form, ``min c^T x  s.t.  A x - b in J,  x in K``. Ours is
+``min c^T y  s.t.  h + G y in S_+^{k_1} x ... x S_+^{k_B}`` with every block stored as its full
+k x k matrix column-major — SDPAP's (SeDuMi's) layout for a PSD cone — so ``A = G``,
+``b = -h``, ``K`` = free variables and ``J`` = the block sizes; no triangles, no scaling.
+SDPAP converts this to SDPA's LMI form itself; its dual ``y`` is our Z (``G^T Z = c``) in the
+same layout. Only ``b`` changes with the state.
+
+Parameters (design.md, "numerics"): with SDPA's defaults the CSTR at x0 is reported "pdINF"
+(both infeasible) at eps = 383 — wrong. The preset ``"tuned"`` (the default here,
+lambdaStar = 1e5, epsilonStar = epsilonDash = 1e-9) reaches eps = 2079.3077 with a primal
+violation of 0 and a gap of 1.4e-7, but SDPA stops at phase "dFEAS" (a Cholesky breakdown)
+with a dual residual ||G^T Z - c|| of ~1e-5, so the status rule says "inaccurate". We found
+no double-precision setting that is certified optimal across the reference problems.
+
+Multiple precision (``precision="multi"``): the same SDPAP front end built on GMP
+(PyPI ``sdpa-multiprecision``) reaches phase "pdOPT" on the CSTR with violation ~1e-16 and
+dual residual ~3e-10 in ~1.4 s. It ships the *same* import name ``sdpap`` as sdpa-python, so
+the two cannot share one environment: install it into its own directory
+(``pip install --no-deps --target DIR sdpa-multiprecision``) and point ``gmp_site=DIR`` or the
+environment variable ``SDMPC_SDPA_GMP_SITE`` at it. It then runs in a worker process started
+once per solver (the matrices are sent once, each solve sends only ``b``). If the ``sdpap``
+installed in this environment is itself the GMP build, it is used in process.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+import time
+import weakref
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..solution import RawResult
+from .base import Backend, BackendUnavailable
+
+#: environment variable naming a directory that holds sdpa-multiprecision's ``sdpap``
+GMP_SITE_ENV = "SDMPC_SDPA_GMP_SITE"
+
+#: Parameter presets for double precision. "sdpa": SDPA's own defaults (wrong "pdINF" on the
+#: CSTR); "tuned": design.md's settings, eps within 1e-6 of the optimum on the CSTR.
+PRESETS = {
+    "sdpa": {},
+    "tuned": {"lambdaStar": 1e5, "epsilonStar": 1e-9, "epsilonDash": 1e-9},
+}
+#: Preset for the GMP build: pdOPT on the CSTR at x0 in 43 iterations (~1.4 s here).
+GMP_PRESET = {"lambdaStar": 1e5, "epsilonStar": 1e-15, "epsilonDash": 1e-15, "mpfPrecision": 200,
+              "maxIteration": 200}
+#: SDPA/SDPAP parameters accepted as options, with the type SDPAP insists on (it silently
+#: replaces a value of another type by its default, so we convert here)
+PARAMETERS = {
+    "maxIteration": int, "epsilonStar": float, "lambdaStar": float, "omegaStar": float,
+    "lowerBound": float, "upperBound": float, "betaStar": float, "betaBar": float,
+    "gammaStar": float, "epsilonDash": float, "mpfPrecision": int, "numThreads": int,
+    "isSymmetric": bool, "isDimacs": bool, "frvMethod": str, "domainMethod": str,
+    "rangeMethod": str, "rho": float, "zeroPoint": float,
+}
+
+#: SDPAP's phase for the CLP primal (ours) -> sdmpc outcome
+_OUTCOME = {
+    "pdOPT": "solved",
+    "pFEAS": "inaccurate", "dFEAS": "inaccurate", "pdFEAS": "inaccurate", "noINFO": "inaccurate",
+    "pINF_dFEAS": "infeasible",   # primal infeasible: the dual diverges along a Farkas ray
+    "dUNBD": "infeasible",
+    "pdINF": "infeasible",        # SDPA's claim is checked by the Farkas test (it fails on the CSTR)
+    "pFEAS_dINF": "failed", "pUNBD": "failed",   # unbounded below: impossible for eps >= 0
+}
+
+
+def _solve_sdpap(sdpap, A, b, c, f, sizes, opts):
+    """One SDPAP call; returns (y, Z, phase, iterations, sdpa time)."""
+    x, z, info, tinfo, sinfo = sdpap.solve(A, b, c, sdpap.SymCone(f=f), sdpap.SymCone(s=tuple(sizes)),
+                                           dict(opts))
+    return (np.asarray(x.todense(), dtype=float).ravel(), np.asarray(z.todense(), dtype=float).ravel(),
+            str(info["phasevalue"]), int(sinfo["iteration"]), float(tinfo["sdpa"]))
+
+
+# The worker runs the GMP build of SDPAP in its own interpreter: its ``sdpap`` comes first on
+# sys.path. SDPA prints to file descriptor 1, so the protocol uses a duplicate of it and fd 1
+# is pointed at stderr (discarded). Requests and answers are pickles.
+_WORKER = r"""
+import os, pickle, sys
+sys.path.insert(0, sys.argv[1])
+out = os.fdopen(os.dup(1), "wb")
+os.dup2(2, 1)
+import numpy as np
+import sdpap
+from sdpap.sdpacall import sdpacall
+pickle.dump({"gmp": int(sdpacall.get_backend_info()["gmp"]), "file": sdpap.__file__}, out)
+out.flush()
+store = {}
+inp = sys.stdin.buffer
+while True:
+    try:
+        req = pickle.load(inp)
+    except EOFError:
+        break
+    if req is None:
+        break
+    try:
+        if req[0] == "setup":
+            _, key, A, c, f, sizes, opts = req
+            store[key] = (A, c, f, sizes, opts)
+            resp = ("ok",)
+        else:
+            _, key, b = req
+            A, c, f, sizes, opts = store[key]
+            x, z, info, tinfo, sinfo = sdpap.solve(A, b, c, sdpap.SymCone(f=f),
+                                                   sdpap.SymCone(s=tuple(sizes)), dict(opts))
+            resp = ("ok", np.asarray(x.todense(), dtype=float).ravel(),
+                    np.asarray(z.todense(), dtype=float).ravel(), str(info["phasevalue"]),
+                    int(sinfo["iteration"]), float(tinfo["sdpa"]))
+    except Exception as exc:
+        resp = ("error", f"{type(exc).__name__}: {exc}")
+    pickle.dump(resp, out)
+    out.flush()
+"""
+
+
+class _GmpWorker:
+    """A child interpreter running sdpa-multiprecision's SDPAP (see the module docstring)."""
+
+    def __init__(self, site: str):
+        if not os.path.isdir(os.path.join(site, "sdpap")):
+            raise FileNotFoundError(f"no 'sdpap' package in {site!r}")
+        self.proc = subprocess.Popen([sys.executable, "-c", _WORKER, site], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+        self._finalizer = weakref.finalize(self, _GmpWorker._stop, self.proc)
+        try:
+            hello = pickle.load(self.proc.stdout)
+        except Exception as exc:
+            self.close()
+            raise RuntimeError(f"the SDPA-GMP worker did not start ({type(exc).__name__})") from exc
+        if not hello.get("gmp"):
+            self.close()
+            raise RuntimeError(f"the sdpap in {site!r} is not the GMP build ({hello.get('file')})")
+        self._keys = 0
+
+    @staticmethod
+    def _stop(proc):
+        try:
+            if proc.poll() is None:
+                pickle.dump(None, proc.stdin)
+                proc.stdin.close()
+                proc.wait(timeout=5)
+        except Exception:
+            proc.kill()
+
+    def close(self):
+        self._finalizer()
+
+    def _call(self, req):
+        pickle.dump(req, self.proc.stdin)
+        self.proc.stdin.flush()
+        resp = pickle.load(self.proc.stdout)
+        if resp[0] != "ok":
+            raise RuntimeError(f"SDPA-GMP worker: {resp[1]}")
+        return resp[1:]
+
+    def setup(self, A, c, f, sizes, opts) -> int:
+        self._keys += 1
+        self._call(("setup", self._keys, A, c, f, list(sizes), opts))
+        return self._keys
+
+    def solve(self, key, b):
+        return self._call(("solve", key, b))
+
+
+def _gmp_in_process() -> bool:
+    try:
+        from sdpap.sdpacall import sdpacall
+        return bool(sdpacall.get_backend_info()["gmp"])
+    except Exception:
+        return False
+
+
+class SdpaBackend(Backend):
+    """SDPA. Options: ``preset`` ("tuned" | "sdpa"), ``precision`` ("double" | "multi"),
+    ``gmp_site`` (directory of sdpa-multiprecision), and SDPA's own parameters
+    (``lambdaStar``, ``epsilonStar``, ``maxIteration``, ...; see :data:`PARAMETERS`)."""
+
+    name = "sdpa"
+    modules = ("sdpap",)
+
+    def _prepare(self, form, options):
+        preset = options.pop("preset", "tuned")
+        precision = options.pop("precision", "double")
+        site = options.pop("gmp_site", None) or os.environ.get(GMP_SITE_ENV)
+        if precision not in ("double", "multi"):
+            raise ValueError(f"precision must be 'double' or 'multi', got {precision!r}")
+        if preset not in PRESETS:
+            raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
+        params = {}
+        for key, value in options.items():
+            if key not in PARAMETERS:
+                raise ValueError(f"unknown SDPA option {key!r} (known: preset, precision, gmp_site, "
+                                 f"{', '.join(PARAMETERS)})")
+            try:
+                params[key] = PARAMETERS[key](value)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"SDPA option {key} must be {PARAMETERS[key].__name__}, got {value!r}") from exc
+        base = GMP_PRESET if precision == "multi" else PRESETS[preset]
+        # one thread: the blocks are tiny (sizes <= 5n+m) and threads only add overhead
+        opts = {"numThreads": 1, **base, **params, "print": "no"}
+        A = sp.csc_matrix(form.G)
+        c = sp.csc_matrix(form.c.reshape(-1, 1))
+        sizes = [b.size for b in form.blocks]
+        data = {"A": A, "c": c, "f": form.n_vars, "sizes": sizes, "opts": opts,
+                "precision": precision, "worker": None}
+        if precision == "multi" and not _gmp_in_process():
+            if not site:
+                from . import available
+                raise BackendUnavailable(
+                    "sdpa", "precision='multi' needs sdpa-multiprecision, which is not installed "
+                    "(it clashes with sdpa-python's import name 'sdpap': "
+                    "pip install --no-deps --target DIR sdpa-multiprecision, then pass gmp_site=DIR "
+                    f"or set {GMP_SITE_ENV}=DIR)", available())
+            worker = getattr(self, "_gmp_worker", None)
+            if worker is None:
+                try:
+                    worker = _GmpWorker(site)
+                except (OSError, RuntimeError) as exc:
+                    from . import available
+                    raise BackendUnavailable("sdpa", f"precision='multi': {exc}", available()) from exc
+                self._gmp_worker = worker        # one worker serves the full and relaxed forms
+            data["worker"] = worker
+            data["key"] = worker.setup(A, c, form.n_vars, sizes, opts)
+        else:
+            import sdpap
+            data["sdpap"] = sdpap
+        return data
+
+    def _solve(self, data, h, warm):
+        # SDPA has no warm start (it is an infeasible interior-point method started from
+        # lambdaStar * I); ``warm`` is ignored
+        b = sp.csc_matrix(-h.reshape(-1, 1))
+        t0 = time.perf_counter()
+        if data["worker"] is not None:
+            y, Z, phase, iters, t_sdpa = data["worker"].solve(data["key"], b)
+        else:
+            y, Z, phase, iters, t_sdpa = _solve_sdpap(data["sdpap"], data["A"], b, data["c"], data["f"],
+                                                       data["sizes"], data["opts"])
+        elapsed = time.perf_counter() - t0
+        outcome = _OUTCOME.get(phase, "failed")
+        ok = np.all(np.isfinite(y))
+        return RawResult(y=y if ok and outcome in ("solved", "inaccurate") else None,
+                         Z=Z if np.all(np.isfinite(Z)) else None, outcome=outcome,
+                         solver_status=phase, iterations=iters, solve_time=elapsed,
+                         info={"precision": data["precision"], "sdpa_time": t_sdpa})
