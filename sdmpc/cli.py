@@ -162,6 +162,53 @@ def _cmd_masi(args) -> int:
     return EXIT_OK if res.value is not None else EXIT_PROBLEM
 
 
+# ----------------------------------------------------------------------------- campaign
+def _cmd_campaign(args) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from .campaign import CampaignSpec, histogram, run_campaign, summarise
+    from .io import example_to_dict
+
+    ex = _load(args)
+    controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    backends = tuple(b.strip().lower() for b in args.backends.split(",") if b.strip())
+    states = None
+    if args.initial_states not in ("ellipsoid", "file"):
+        if not Path(args.initial_states).is_file():
+            raise UsageError(f"--initial-states must be 'ellipsoid' or a file of states, got {args.initial_states!r}")
+        try:
+            states = tuple(map(tuple, np.atleast_2d(np.loadtxt(args.initial_states, delimiter=",", ndmin=2))))
+        except ValueError as exc:
+            raise UsageError(f"--initial-states file {args.initial_states!r}: {exc}") from None
+        if any(len(s) != ex.problem.n for s in states):
+            raise UsageError(f"--initial-states file: every line must hold {ex.problem.n} comma-separated numbers")
+    elif args.initial_states == "file":
+        raise UsageError("--initial-states file needs a path: --initial-states states.csv")
+    spec = CampaignSpec(example=example_to_dict(ex), controllers=controllers, backends=backends,
+                        runs=args.runs, seed=args.seed, t_final=args.t_final,
+                        initial_states="file" if states else "ellipsoid", states=states)
+    columns = [TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn()]
+    with Progress(*columns, console=_console_err()) as bar:
+        task = bar.add_task("runs", total=len(spec.tasks()))
+        store = run_campaign(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                             progress=lambda done, total: bar.update(task, completed=done))
+    summary = summarise(store.rows)
+    print(f"campaign {spec.fingerprint()} on {ex.name}; results in {store.path}")
+    for line in summary.lines():
+        print(line)
+    png = Path(args.out) / "ratios.png"
+    histogram(summary, png)
+    print(f"wrote {png}")
+    bad = summary.errors or summary.guarantee_violations or summary.constraint_violations
+    return EXIT_PROBLEM if bad else EXIT_OK
+
+
+def _console_err():
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -200,6 +247,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="backends tried in order at each point (default clarabel,cvxopt)")
     p.add_argument("--json", metavar="OUT", help="also write the result as JSON")
     p.set_defaults(func=_cmd_masi)
+
+    p = sub.add_parser("campaign", help="Monte Carlo closed-loop campaign (in process or on Dask)",
+                       description="Run N closed loops per controller and backend, each determined by "
+                                   "(seed, run index); rows are written to OUT/runs.csv as runs finish and "
+                                   "a re-run skips those already there. Exit code 1 if a run raised, an "
+                                   "on-line run exceeded its bound gamma(t0), or a robust run violated a "
+                                   "constraint.")
+    _add_source(p)
+    p.add_argument("--controllers", default="online,offline", help="online, offline, nominal (default online,offline)")
+    p.add_argument("--backends", default="clarabel", metavar="B1,B2", help="SDP backends (default clarabel)")
+    p.add_argument("--runs", type=int, default=20, help="runs (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
+    p.add_argument("--initial-states", default="ellipsoid", metavar="ellipsoid|FILE",
+                   help="draw x0 uniformly in the certified region (first off-line ellipsoid, else the "
+                        "on-line E(t0) at the example's x0), or read them from a CSV file")
+    p.add_argument("--t-final", type=float, default=2.0, help="simulated time per run (default 2 s)")
+    p.add_argument("--out", default="campaign-out", help="result directory (default ./campaign-out)")
+    p.add_argument("--workers", type=int, default=1, help="local Dask workers (default 1: in process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler")
+    p.set_defaults(func=_cmd_campaign)
     return parser
 
 

@@ -1,0 +1,88 @@
+"""What a campaign is: the problem, the controllers, and how each run is seeded.
+
+A run is fully determined by (campaign seed, run index): the run's SeedSequence is
+``SeedSequence(seed).spawn(runs)[index]``, and its children give three independent streams —
+the initial state, the sampling schedule and the uncertainty realisation. Every controller and
+backend of the campaign sees the same three for the same run index, so they are compared on
+identical conditions.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+__all__ = ["CampaignSpec", "RunTask", "CONTROLLERS", "run_streams"]
+
+CONTROLLERS = ("online", "offline", "nominal")
+
+
+@dataclass(frozen=True)
+class RunTask:
+    index: int
+    controller: str
+    backend: str
+
+    @property
+    def key(self) -> tuple:
+        return (self.index, self.controller, self.backend)
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """Plain data (picklable, hashable to a fingerprint) describing a whole campaign.
+
+    ``example`` is the example's plain-data dict (:func:`sdmpc.io.example_to_dict`), so that
+    workers rebuild exactly the same problem without reading any file.
+    """
+
+    example: dict
+    controllers: tuple = ("online", "offline")
+    backends: tuple = ("clarabel",)
+    runs: int = 10
+    seed: int = 0
+    t_final: float = 2.0
+    initial_states: str = "ellipsoid"      # "ellipsoid" | "file"
+    states: tuple | None = None             # the states, for initial_states="file"
+    dense_points: int = 5
+    nominal_horizon: int = 20
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        bad = [c for c in self.controllers if c not in CONTROLLERS]
+        if bad or not self.controllers:
+            raise ValueError(f"controllers must be a non-empty subset of {CONTROLLERS}, got {list(self.controllers)}")
+        if not self.backends:
+            raise ValueError("backends must name at least one backend")
+        if not isinstance(self.runs, int) or self.runs < 1:
+            raise ValueError(f"runs must be a positive integer, got {self.runs!r}")
+        if not (np.isfinite(self.t_final) and self.t_final > 0):
+            raise ValueError(f"t_final must be a positive number, got {self.t_final!r}")
+        if self.initial_states not in ("ellipsoid", "file"):
+            raise ValueError(f"initial_states must be 'ellipsoid' or 'file', got {self.initial_states!r}")
+        if self.initial_states == "file" and not self.states:
+            raise ValueError("initial_states='file' needs the states (one per line of the file)")
+        if "offline" in self.controllers and not self.example.get("offline_states"):
+            raise ValueError("the off-line controller needs the example's offline_states")
+
+    def fingerprint(self) -> str:
+        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True, default=float).encode()).hexdigest()[:16]
+
+    def tasks(self) -> list:
+        """Every (run, controller, backend); the nominal MPC uses no SDP backend ('-')."""
+        out = []
+        for i in range(self.runs):
+            for c in self.controllers:
+                for b in (self.backends if c != "nominal" else ("-",)):
+                    out.append(RunTask(i, c, b))
+        return out
+
+
+def run_streams(seed: int, runs: int, index: int):
+    """(x0 rng, simulation seed) of run ``index``: independent streams from SeedSequence."""
+    ss = np.random.SeedSequence(seed).spawn(runs)[index]
+    x0_ss, sim_ss = ss.spawn(2)
+    # the simulator splits its one seed into independent sampling/uncertainty streams itself
+    return np.random.default_rng(x0_ss), int(sim_ss.generate_state(1, dtype=np.uint32)[0])

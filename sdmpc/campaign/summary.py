@@ -1,0 +1,99 @@
+"""Campaign summary: every run counted once, guarantees checked, a histogram of J/gamma(t0)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .worker import GAMMA_SLACK
+
+__all__ = ["summarise", "CampaignSummary", "CONSTRAINT_SLACK"]
+
+#: between-sample constraint check tolerance (integration accuracy)
+CONSTRAINT_SLACK = 1e-6
+
+
+def _f(v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+@dataclass
+class CampaignSummary:
+    groups: list              # one dict per (controller, backend)
+    total: int
+    errors: int
+
+    @property
+    def guarantee_violations(self) -> int:
+        return sum(g["cost_violations"] for g in self.groups if g["controller"] == "online")
+
+    @property
+    def constraint_violations(self) -> int:
+        return sum(g["constraint_violations"] for g in self.groups if g["controller"] in ("online", "offline"))
+
+    def lines(self) -> list:
+        out = [f"{self.total} runs, {self.errors} raised (recorded with their error)"]
+        for g in self.groups:
+            ratio = "J/gamma(t0)" if g["controller"] == "online" else ("J/eps_1 (no bound: Theorem 2)"
+                                                                     if g["controller"] == "offline" else "J")
+            out.append(
+                f"{g['controller']:>8} {g['backend']:>9}: {g['runs']} runs, {g['errors']} errors, "
+                f"{ratio} median {g['ratio_median']:.3g} max {g['ratio_max']:.3g}, "
+                f"max constraint {g['max_constraint']:.4g}, converged {g['converged']}/{g['ok']}, "
+                f"fallbacks {g['fallbacks']}, step time median {1e3 * g['step_time_median']:.2f} ms")
+        if self.guarantee_violations:
+            out.append(f"!!! {self.guarantee_violations} on-line runs with J > gamma(t0): the guarantee FAILED")
+        if self.constraint_violations:
+            out.append(f"!!! {self.constraint_violations} robust runs violated a constraint between samples")
+        return out
+
+
+def summarise(rows) -> CampaignSummary:
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["controller"], r["backend"]), []).append(r)
+    out, errors = [], 0
+    for (c, b), rs in sorted(groups.items()):
+        ok = [r for r in rs if not r.get("error")]
+        errors += len(rs) - len(ok)
+        ratio = np.array([_f(r["ratio"]) for r in ok]) if c != "nominal" else np.array([_f(r["J"]) for r in ok])
+        J = np.array([_f(r["J"]) for r in ok])
+        g0 = np.array([_f(r["gamma0"]) for r in ok])
+        mc = np.array([_f(r["max_constraint"]) for r in ok])
+        finite = lambda a: a[np.isfinite(a)] if a.size else a  # noqa: E731
+        out.append({
+            "controller": c, "backend": b, "runs": len(rs), "ok": len(ok), "errors": len(rs) - len(ok),
+            "ratio_median": float(np.median(finite(ratio))) if finite(ratio).size else float("nan"),
+            "ratio_max": float(np.max(finite(ratio))) if finite(ratio).size else float("nan"),
+            "ratios": finite(ratio),
+            "cost_violations": int(np.sum(J > g0 * (1 + GAMMA_SLACK))) if c == "online" else 0,
+            "constraint_violations": int(np.sum(mc > 1 + CONSTRAINT_SLACK)),
+            "max_constraint": float(np.max(mc)) if mc.size else float("nan"),
+            "converged": sum(str(r["converged"]) == "True" for r in ok),
+            "fallbacks": int(sum(_f(r["fallbacks"]) for r in ok)),
+            "step_time_median": float(np.nanmedian([_f(r["step_time_median"]) for r in ok])) if ok else float("nan"),
+        })
+    return CampaignSummary(out, total=len(rows), errors=errors)
+
+
+def histogram(summary: CampaignSummary, path) -> None:
+    """PNG histogram of J/gamma(t0) (on-line) and J/eps_1 (off-line) per backend."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = [g for g in summary.groups if g["controller"] != "nominal" and g["ratios"].size]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for g in groups:
+        ax.hist(g["ratios"], bins=30, alpha=0.6, label=f"{g['controller']} / {g['backend']}")
+    ax.set_xlabel("J / gamma(t0)   (off-line: J / eps_1, not a bound)")
+    ax.set_ylabel("runs")
+    ax.set_title(f"{summary.total} closed-loop runs")
+    if groups:
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
