@@ -1,0 +1,12 @@
+"""Controllers: the shared protocol, on-line MPC (Theorem 1), off-line MPC (Algorithm 1)."""
+from .base import Controller, StaticFeedback
+from .online import FirstSolveError, InfeasibleStartError, OnlineMPC
+
+__all__ = ["Controller", "StaticFeedback", "OnlineMPC", "InfeasibleStartError", "FirstSolveError"]
+
+try:  # the off-line table is another module of this package (it may not exist yet)
+    from .offline import OfflineBuildError, OfflineMPC, OutsideTableError  # noqa: F401
+    __all__ += ["OfflineMPC", "OfflineBuildError", "OutsideTableError"]
+except ModuleNotFoundError as exc:  # pragma: no cover
+    if exc.name != f"{__name__}.offline":
+        raise

@@ -1,0 +1,50 @@
+"""The controller protocol shared by every sdmpc controller and accepted by the simulator.
+
+A controller maps the measured state at a sampling instant to the input held until the next
+one. sdmpc's controllers (:class:`~sdmpc.mpc.online.OnlineMPC`, the off-line look-up table,
+baselines) also keep one record (a plain dict) per call and can be reset::
+
+    u = controller(x)          # x: (n,) state at t_k  ->  u: (m,) input held on [t_k, t_{k+1})
+    controller.records         # list of per-call dicts, appended by each call
+    controller.reset()         # forget the records and any state carried between calls
+
+:func:`sdmpc.simulate` takes any object satisfying :class:`Controller`, and also a plain
+callable ``x -> u`` (then without records); it calls ``reset()`` before a run when there is one.
+"""
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Controller", "StaticFeedback"]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """``__call__(x) -> u``, ``reset()``, ``records`` (one dict per call)."""
+
+    records: list
+
+    def __call__(self, x: np.ndarray) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+
+class StaticFeedback:
+    """u = K x with a fixed gain: the simplest :class:`Controller` (e.g. a reference gain)."""
+
+    def __init__(self, K):
+        K = np.atleast_2d(np.asarray(K, dtype=float))
+        if K.ndim != 2 or not np.all(np.isfinite(K)):
+            raise ValueError(f"K must be a finite (m, n) matrix, got {K!r}")
+        self.K = K
+        self.records: list = []
+
+    def __call__(self, x) -> np.ndarray:
+        u = self.K @ np.asarray(x, dtype=float).ravel()
+        self.records.append({"source": "static"})
+        return u
+
+    def reset(self) -> None:
+        self.records = []

@@ -1,0 +1,215 @@
+"""On-line MPC (Theorem 1): one certified SDP per sampling instant, u = K(t_k) x(t_k).
+
+The conic form and the backend's solver data are built once, on construction; each call only
+changes the right-hand side (the measured state). The paper's feasibility argument (proof of
+Theorem 1, part 4) is the recursive-feasibility fallback: the previous step's (M, L, N, eps),
+i.e. (K, P) with gamma = eps, stays feasible at the next sampling instant, because
+x(t_{k+1})^T P(t_k) x(t_{k+1}) <= gamma(t_k) ((13b)-(13d) do not depend on the state). So when a
+solve fails or its certificate fails, the controller keeps the previous (K, P) and records the
+event, instead of applying an uncertified gain.
+
+Which solution is applied:
+
+* status "optimal" (numpy certificate and duality gap pass): the new (K, P, gamma);
+* "inaccurate" whose certificate passes but whose gap is not verified: a feasible point of
+  Theorem 1, hence still a valid guarantee; applied when its eps does not exceed the gamma in
+  force (otherwise the previous solution, which is feasible too and better, is kept), and on
+  the first step;
+* anything else (certificate fails, "failed", "infeasible" after the first step — which the
+  theory excludes, so it is an unverified claim to be treated as a failure): fallback.
+
+On the first call after construction or :meth:`OnlineMPC.reset` there is nothing to fall back
+to: an infeasible first state raises :class:`InfeasibleStartError` naming the state, and a
+first solve without a certified solution raises :class:`FirstSolveError`.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .. import backends as _backends
+from ..backends.base import Backend
+from ..formulation import formulate
+from ..problem import Problem
+
+__all__ = ["OnlineMPC", "InfeasibleStartError", "FirstSolveError", "ELLIPSOID_TOL"]
+
+#: relative tolerance of the fallback's membership check x^T P x <= gamma (1 + tol): (13a) of a
+#: certified solution holds only up to the certificate's tolerances (TOL_SCALED_VIOLATION)
+ELLIPSOID_TOL = 1e-6
+
+
+def _fmt(x) -> str:
+    return np.array2string(np.asarray(x, dtype=float), precision=6, separator=", ")
+
+
+class InfeasibleStartError(ValueError):
+    """Theorem 1 is (certifiably) infeasible at the first state: no guarantee from there."""
+
+    def __init__(self, message, x, solution):
+        super().__init__(message)
+        self.x, self.solution = x, solution
+
+
+class FirstSolveError(RuntimeError):
+    """The first solve returned no certified solution, and there is nothing to fall back to."""
+
+    def __init__(self, message, x, solution):
+        super().__init__(message)
+        self.x, self.solution = x, solution
+
+
+class OnlineMPC:
+    """The on-line MPC controller of Theorem 1.
+
+    Parameters
+    ----------
+    problem : Problem
+    backend : str, Backend subclass or set-up Backend
+        A backend name (``sdmpc.backends.available()``), a backend class, or a solver already
+        set up for this problem's form (then ``options`` must be empty).
+    **options
+        ``margin``, ``scale_delta`` go to :func:`sdmpc.formulate`; the rest to the backend's
+        ``setup`` (solver options, ``relax_rows_above``, ``warm_start``).
+
+    The controller protocol: ``u = ctrl(x)``, ``ctrl.reset()``, ``ctrl.records`` (one dict per
+    call with ``k, x, u, eps`` (this solve's, nan if none), ``gamma`` (the bound of the (K, P)
+    applied), ``K``, ``P`` (the applied gain and cost matrix), ``V`` (x^T P x), ``status, certified, max_violation,
+    scaled_violation, gap, worst_block, solver_status, iterations, solve_time`` (the solver's
+    own time), ``wall_time`` (solve incl. certificate), ``time`` (the whole call), ``relaxed``,
+    ``accepted``, ``fallback``, ``fallback_reason``, ``in_ellipsoid`` (for a fallback: whether
+    x^T P_prev x <= gamma_prev (1 + ELLIPSOID_TOL), the premise of the feasibility argument),
+    ``notes``).
+    """
+
+    def __init__(self, problem: Problem, backend="clarabel", **options):
+        if not isinstance(problem, Problem):
+            raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
+        self.problem = problem
+        if isinstance(backend, Backend):
+            if options:
+                raise ValueError(f"options {sorted(options)} cannot be applied to an already set-up backend")
+            if backend.form.problem is not problem and backend.form.problem.fingerprint() != problem.fingerprint():
+                raise ValueError("backend was set up for another problem's form")
+            if backend.form.nesting:
+                raise ValueError("backend was set up for a nesting form (Algorithm 1); OnlineMPC needs "
+                                 "the plain form of Theorem 1")
+            self.solver = backend
+            self.form = backend.form
+        else:
+            if isinstance(backend, str):
+                cls = _backends.get(backend)
+            elif isinstance(backend, type) and issubclass(backend, Backend):
+                cls = backend
+            else:
+                raise ValueError(f"backend must be a backend name (one of {_backends.available()}), a "
+                                 f"Backend subclass or a set-up Backend, got {backend!r}")
+            form_opts = {k: options.pop(k) for k in ("margin", "scale_delta") if k in options}
+            self.form = formulate(problem, **form_opts)
+            self.solver = cls.setup(self.form, **options)
+        self.backend = self.solver.name
+        self.reset()
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self) -> None:
+        """Forget the records and the (K, P) in force: the next call is a first solve again."""
+        self.records: list = []
+        self.K = None
+        self.P = None
+        self.gamma = None
+        self.solution = None       # the LMISolution in force
+
+    @property
+    def n_fallbacks(self) -> int:
+        return sum(1 for r in self.records if r.get("fallback"))
+
+    def _check_x(self, x) -> np.ndarray:
+        n = self.problem.n
+        try:
+            arr = np.asarray(x, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"x must be a real vector of length {n}, got {x!r}") from exc
+        if arr.shape not in ((n,), (n, 1), (1, n)):
+            raise ValueError(f"x must be a vector of length {n}, got shape {arr.shape}")
+        arr = arr.ravel()
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"x contains NaN or inf: {arr.tolist()}")
+        return arr
+
+    def __call__(self, x) -> np.ndarray:
+        """u = K(t_k) x for the measured state x = x(t_k)."""
+        t0 = time.perf_counter()
+        x = self._check_x(x)
+        k = len(self.records)
+        rec = {"k": k, "x": x.copy(), "eps": float("nan"), "status": None, "certified": False,
+               "max_violation": float("nan"), "scaled_violation": float("nan"), "gap": None,
+               "worst_block": "", "solver_status": "", "iterations": None,
+               "solve_time": float("nan"), "wall_time": float("nan"), "relaxed": False,
+               "accepted": False, "fallback": False, "fallback_reason": None, "in_ellipsoid": None,
+               "notes": ""}
+        if not np.any(x):
+            # at x = 0 the infimum eps = 0 is not attained, and u = K x = 0 for every gain
+            rec.update(status="zero-state", gamma=0.0 if self.gamma is None else self.gamma, V=0.0,
+                       u=np.zeros(self.problem.m), time=time.perf_counter() - t0)
+            self.records.append(rec)
+            return np.zeros(self.problem.m)
+
+        try:
+            sol = self.solver.solve(x)
+        except Exception as exc:   # never crash the loop on a solver-side error: record it
+            if self.solution is None:
+                raise FirstSolveError(f"the first solve of Theorem 1 at x = {_fmt(x)} raised "
+                                      f"{type(exc).__name__}: {exc}", x, None) from exc
+            sol = None
+            reason = f"solve raised {type(exc).__name__}: {exc}"
+        else:
+            cert = sol.certificate
+            rec.update(eps=sol.eps, status=sol.status, max_violation=sol.max_violation,
+                       scaled_violation=sol.scaled_violation, gap=sol.gap, worst_block=sol.worst_block,
+                       solver_status=sol.solver_status, iterations=sol.iterations,
+                       solve_time=sol.solve_time, wall_time=sol.wall_time, relaxed=sol.relaxed,
+                       certified=bool(cert is not None and cert.feasible), notes=sol.message)
+            reason = self._reject_reason(sol, rec["certified"])
+
+        if reason is None:
+            self.solution, self.K, self.P, self.gamma = sol, sol.K, sol.P, float(sol.eps)
+            rec["accepted"] = True
+        elif self.solution is None:
+            self._raise_first(x, sol, reason)
+        else:
+            V_prev = float(x @ self.P @ x)
+            rec.update(fallback=True, fallback_reason=reason,
+                       in_ellipsoid=bool(V_prev <= self.gamma * (1 + ELLIPSOID_TOL)))
+        u = self.K @ x
+        rec.update(u=u.copy(), gamma=self.gamma, V=float(x @ self.P @ x), K=self.K.copy(), P=self.P.copy(),
+                   time=time.perf_counter() - t0)
+        self.records.append(rec)
+        return u
+
+    # ------------------------------------------------------------------ policy
+    def _reject_reason(self, sol, certified: bool) -> str | None:
+        """None if ``sol`` is to be applied, else why the previous (K, P) is kept."""
+        if sol.status == "optimal":
+            return None
+        if sol.K is None or sol.P is None:
+            return f"status {sol.status}: no gain ({sol.message or sol.solver_status})"
+        if sol.status == "inaccurate" and certified:
+            if self.gamma is None or sol.eps <= self.gamma:
+                return None
+            return (f"feasible but not certified optimal, and eps = {sol.eps:.6g} exceeds the gamma "
+                    f"in force {self.gamma:.6g}")
+        return f"status {sol.status}: {sol.message or sol.solver_status}"
+
+    def _raise_first(self, x, sol, reason):
+        if sol is not None and sol.status == "infeasible":
+            raise InfeasibleStartError(
+                f"Theorem 1 is infeasible at the initial state x = {_fmt(x)} (backend {self.backend}, "
+                f"Farkas certificate verified in numpy): no sampled-data gain keeps the constraints "
+                f"from this state with delta_max = {self.problem.delta_max:g}", x, sol)
+        raise FirstSolveError(
+            f"the first solve of Theorem 1 at x = {_fmt(x)} gave no certified solution ({reason}); "
+            f"there is no previous (K, P) to fall back on", x, sol)
+
+    def __repr__(self) -> str:
+        return f"OnlineMPC({self.problem!r}, backend={self.backend!r}, steps={len(self.records)})"
