@@ -93,6 +93,13 @@ def test_lookup_matches_the_definition(cstr_table):
         np.testing.assert_array_equal(tab(x), tab.K[i] @ x)
     U = tab(Xin)
     np.testing.assert_allclose(U, np.einsum("bij,bj->bi", tab.K[idx], Xin), rtol=1e-14, atol=0)
+    # the binary search relies on the values being strictly ordered, verified on construction;
+    # the general path (largest True from the end) must agree with it
+    assert tab._ordered
+    general = OfflineMPC(tab.problem, tab.states, tab.M, tab.L, tab.N, tab.eps, K=tab.K, M_inv=tab.M_inv)
+    general._ordered = False
+    np.testing.assert_array_equal(general.index(Xin), idx)
+    assert [general.index(x) for x in Xin[:50]] == list(idx[:50])
 
 
 def test_records_and_reset(cstr, cstr_table):
@@ -300,3 +307,46 @@ def test_projection_of_a_four_state_ellipsoid():
         full = np.zeros(4)
         full[[1, 3]] = a
         assert np.max(pts @ a) == pytest.approx(np.sqrt(full @ M @ full), rel=1e-3)
+
+
+# ------------------------------------------------------------------ closed loops
+SEEDS = range(5)
+
+
+def _offline_runs(example, table, t_final):
+    from sdmpc.sim import RandomVertices, Simulator, UniformSampling
+    sim = Simulator(example.problem)
+    sampling = UniformSampling(example.delta_min, example.problem.delta_max)
+    return [sim.run(table, example.x0, t_final, sampling=sampling, uncertainty=RandomVertices(),
+                    seed=seed) for seed in SEEDS]
+
+
+def _check_run(tab, tr):
+    idx = np.array([s["record"]["index"] for s in tr.steps])
+    assert all(s["record"]["source"] == "table" for s in tr.steps)
+    # each E_i is invariant under K_i at the sampling instants (Theorem 2's argument): once
+    # inside a smaller ellipsoid the state never returns to a larger one
+    assert np.all(np.diff(idx) >= 0), idx
+    assert idx[-1] == len(tab) - 1
+    # J / eps_1 is reported, not bounded: Theorem 2 gives no cost guarantee
+    assert np.isfinite(tr.cost / tab.eps[0]) and tr.cost > 0
+
+
+def test_cstr_offline_loops_respect_the_input_bounds(cstr, cstr_table):
+    for tr in _offline_runs(cstr, cstr_table, t_final=3.0):
+        # u is held between samples, so the dense grid is the input's whole path
+        assert np.max(np.abs(tr.u[:, 0])) <= 0.5
+        assert np.max(np.abs(tr.u[:, 1])) <= 1.0
+        assert tr.max_constraint <= 1 + 1e-6
+        _check_run(cstr_table, tr)
+
+
+def test_pendulum_offline_loops_converge(pendulum, pendulum_table):
+    x0 = pendulum.x0
+    # x0 = x_1 lies on the boundary of E_1, inside it up to the membership tolerance
+    assert pendulum_table.values(x0)[0] <= 1 + pendulum_table.tol
+    for tr in _offline_runs(pendulum, pendulum_table, t_final=8.0):
+        assert np.linalg.norm(tr.x_final) <= 1e-2 * np.linalg.norm(x0), tr
+        assert tr.max_constraint <= 1 + 1e-6
+        assert np.max(np.abs(tr.x[:, 0])) <= 1.5 * (1 + 1e-6)
+        _check_run(pendulum_table, tr)

@@ -190,12 +190,34 @@ class OfflineMPC:
         self._W = np.ascontiguousarray(M_inv.reshape(n_e, n * n).T)        # (n*n, n_e)
         self._Mcat = np.ascontiguousarray(M_inv.transpose(1, 0, 2).reshape(n, n_e * n))
         self._limit = 1.0 + self.tol
+        self._shape1 = (n,)
+        self._K_list = list(self.K)
+        self._ordered = self._strictly_ordered(M_inv)
         self._online = None
         if outside == "online":
             # the fall-back solver is set up here, once, never on the hot path
             self._online = _backends.get(self.backend).setup(
                 formulate(problem, margin=self.margin, scale_delta=self.scale_delta),
                 **(backend_options or {}))
+
+    @staticmethod
+    def _strictly_ordered(M_inv) -> bool:
+        """True when the computed x^T M_i^-1 x increase strictly with i for every x != 0.
+
+        The rounding error of one computed value is below (n^2 + 2) u ||M_i^-1||_F ||x||^2
+        (u the unit round-off), and the exact values differ by at least
+        lambda_min(M_i^-1 - M_{i-1}^-1) ||x||^2; a gap above twice the error bound (with a
+        factor 4 of room) makes the order of the computed values certain, so the look-up can
+        binary-search them. Nested tables satisfy this unless two entries nearly coincide.
+        """
+        n_e, n = M_inv.shape[0], M_inv.shape[1]
+        if n_e < 2:
+            return True
+        D = M_inv[1:] - M_inv[:-1]
+        gap = np.linalg.eigvalsh(0.5 * (D + D.transpose(0, 2, 1)))[:, 0]
+        fro = np.linalg.norm(M_inv.reshape(n_e, -1), axis=1)
+        bound = 8.0 * (n * n + 2) * np.finfo(float).eps * np.maximum(fro[1:], fro[:-1])
+        return bool(np.all(gap > bound))
 
     # ================================================================ construction
     @classmethod
@@ -327,12 +349,28 @@ class OfflineMPC:
     def values(self, x) -> np.ndarray:
         """x^T M_i^-1 x for every entry i: shape (n_e,) for a state, (N, n_e) for a batch."""
         X = np.asarray(x, dtype=float)
-        if X.ndim == 1 and X.shape[0] == self._n:
+        if X.shape == self._shape1:
             return (X[:, None] * X).reshape(-1) @ self._W
         if X.ndim == 2 and X.shape[1] == self._n:
             Y = (X @ self._Mcat).reshape(X.shape[0], self._n_e, self._n)
             return np.einsum("bkj,bj->bk", Y, X)
         raise ValueError(f"x must have shape ({self._n},) or (N, {self._n}), got {X.shape}")
+
+    def _index1(self, X: np.ndarray) -> int:
+        """The look-up for one state (an (n,) float array): the hot path, a few numpy calls."""
+        q = (X[:, None] * X).reshape(-1) @ self._W
+        if self._ordered:
+            # q_0 < q_1 < ... exactly in floating point (checked on construction): the largest
+            # i with q_i <= 1 + tol is a binary search in numpy
+            i = int(q.searchsorted(self._limit, "right")) - 1
+        else:
+            ok = q <= self._limit
+            i = self._n_e - 1 - int(ok[::-1].argmax())
+            if not ok[i]:
+                i = -1
+        if i < 0 and self._online is None:
+            self._raise_outside(X, float(q[0]))
+        return i
 
     def index(self, x):
         """0-based index of the smallest ellipsoid containing x (the largest i with
@@ -340,22 +378,21 @@ class OfflineMPC:
 
         Outside the first ellipsoid: :class:`OutsideTableError`, or -1 when ``outside="online"``.
         """
-        q = self.values(x)
+        X = np.asarray(x, dtype=float)
+        if X.shape == self._shape1:
+            return self._index1(X)
+        q = self.values(X)
         ok = q <= self._limit
-        if q.ndim == 1:
-            # largest i with ok[i]: first True from the end (no loop over the ellipsoids)
-            i = self._n_e - 1 - int(ok[::-1].argmax())
-            if ok[i]:
-                return i
-            if self._online is None:
-                self._raise_outside(np.asarray(x, dtype=float), float(q[0]))
-            return -1
-        idx = self._n_e - 1 - ok[:, ::-1].argmax(axis=1)
-        bad = ~ok[np.arange(ok.shape[0]), idx]
+        if self._ordered:
+            idx = np.count_nonzero(ok, axis=1) - 1
+            bad = idx < 0
+        else:
+            idx = self._n_e - 1 - ok[:, ::-1].argmax(axis=1)
+            bad = ~ok[np.arange(ok.shape[0]), idx]
         if bad.any():
             if self._online is None:
                 j = int(np.flatnonzero(bad)[0])
-                self._raise_outside(np.asarray(x, dtype=float)[j], float(q[j, 0]),
+                self._raise_outside(X[j], float(q[j, 0]),
                                     f"row {j} of the batch ({int(bad.sum())} rows outside): ")
             idx[bad] = -1
         return idx
@@ -376,19 +413,19 @@ class OfflineMPC:
         one record ``{"index": i, "source": "table"}`` (or ``"online"`` with the solve's eps,
         status and time) to :attr:`records`.
         """
-        i = self.index(x)
-        if isinstance(i, int):
+        X = np.asarray(x, dtype=float)
+        if X.shape == self._shape1:
+            i = self._index1(X)
             if i >= 0:
-                u = self.K[i] @ x
+                u = self._K_list[i] @ X
                 self.records.append({"index": i, "source": "table"})
                 return u
-            x = np.asarray(x, dtype=float)
-            sol = self._solve_online(x)
+            sol = self._solve_online(X)
             self.records.append({"index": -1, "source": "online", "eps": sol.eps,
                                  "status": sol.status, "solve_time": sol.solve_time,
                                  "max_violation": sol.max_violation})
-            return sol.K @ x
-        X = np.asarray(x, dtype=float)
+            return sol.K @ X
+        i = self.index(X)
         U = np.einsum("bij,bj->bi", self.K[np.maximum(i, 0)], X)
         for j in np.flatnonzero(i < 0):
             U[j] = self._solve_online(X[j]).K @ X[j]
@@ -396,7 +433,9 @@ class OfflineMPC:
 
     def _solve_online(self, x):
         sol = self._online.solve(x)
-        if sol.status != "optimal":
+        # a certified-feasible point of Theorem 1 is a valid (if not optimal) controller
+        feasible = sol.certificate is not None and sol.certificate.feasible and sol.K is not None
+        if sol.status != "optimal" and not feasible:
             raise RuntimeError(
                 f"x = {_fmt(x)} is outside the table and the on-line fall-back solve is "
                 f"{sol.status}: {sol.summary()}; {sol.message}")
