@@ -1,0 +1,128 @@
+"""sdmpc's own interior-point backend ``ipm``: the same checks as every other backend.
+
+Reference values: the pinned CSTR eps of tests/test_regression_eps.py (clarabel and cvxopt
+agree on them to 1e-8 and 1e-6) and clarabel solves made here; the issue asks for agreement to
+1e-5 relative. The status always comes from sdmpc's numpy certificate, never from the solver.
+"""
+import numpy as np
+import pytest
+
+import sdmpc
+from sdmpc.formulation import check_farkas
+from tests.test_backend_conventions import tiny_form
+from tests.test_regression_eps import PINNED
+
+REL = 1e-5
+
+
+@pytest.fixture(scope="module")
+def ipm(cstr_form):
+    return sdmpc.backends.get("ipm").setup(cstr_form)
+
+
+def test_registered_and_available():
+    assert "ipm" in sdmpc.backends.names()
+    assert "ipm" in sdmpc.backends.available()      # numpy only: always available
+
+
+def test_hand_checkable_sdp():
+    """The vectorisation convention (full column-major blocks) on the hand-solved SDP."""
+    form = tiny_form()
+    raw = sdmpc.backends.get("ipm").setup(form).solve_conic(form.h0)
+    assert raw.outcome == "solved", raw.solver_status
+    r = 1 / np.sqrt(2)
+    assert abs(form.c @ raw.y - (2 * np.sqrt(2) - r)) < 1e-7
+    np.testing.assert_allclose(raw.y, [np.sqrt(2), r, r], rtol=1e-4)
+    np.testing.assert_allclose(form.G.T @ raw.Z, form.c, atol=1e-6)
+    assert abs(form.c @ raw.y + form.h0 @ raw.Z) < 1e-6
+    Z1 = raw.Z[:4].reshape(2, 2, order="F")
+    np.testing.assert_allclose(Z1, [[1, -np.sqrt(2)], [-np.sqrt(2), 2]], atol=1e-4)
+    for Zb in (Z1, raw.Z[4:].reshape(3, 3, order="F")):
+        np.testing.assert_allclose(Zb, Zb.T, atol=1e-9)
+        assert np.linalg.eigvalsh(Zb)[0] > -1e-7
+
+
+@pytest.mark.parametrize("x", list(PINNED))
+def test_cstr_pinned_eps(ipm, x):
+    sol = ipm.solve(x)
+    assert sol.status == "optimal", (sol.summary(), sol.notes)
+    assert sol.max_violation <= 1e-7
+    assert sol.gap is not None and sol.gap <= 1e-6
+    assert abs(sol.eps - PINNED[x]) <= REL * PINNED[x], sol.eps
+    # K = L M^-1 and P = eps M^-1 are consistent (what the controller applies)
+    np.testing.assert_allclose(sol.K @ sol.M, sol.L, rtol=1e-8, atol=1e-8 * np.abs(sol.L).max())
+
+
+def test_agrees_with_clarabel_at_x0(ipm, cstr_form, cstr):
+    ref = sdmpc.backends.get("clarabel").setup(cstr_form).solve(cstr.x0)
+    sol = ipm.solve(cstr.x0)
+    assert ref.status == sol.status == "optimal"
+    assert abs(sol.eps - ref.eps) <= REL * ref.eps, (sol.eps, ref.eps)
+
+
+def test_unstable_example_agrees_with_clarabel(pendulum):
+    form = sdmpc.formulate(pendulum.problem)
+    ref = sdmpc.backends.get("clarabel").setup(form).solve(pendulum.x0)
+    sol = sdmpc.backends.get("ipm").setup(form).solve(pendulum.x0)
+    assert ref.status == "optimal", ref.notes
+    assert sol.status == "optimal", (sol.summary(), sol.notes)
+    assert sol.max_violation <= 1e-7
+    assert abs(sol.eps - ref.eps) <= REL * ref.eps, (sol.eps, ref.eps)
+
+
+def test_tiny_state_is_certified_and_scales_exactly(ipm):
+    """At 1e-8 x the rows (13b) are inactive and the relaxed form is solved: eps scales by
+    (1e-8)^2 exactly, and the solve stays certified (the normalisation at work)."""
+    x = np.array([0.001, 0.02])
+    ref = ipm.solve(x)
+    tiny = ipm.solve(1e-8 * x)
+    assert ref.status == tiny.status == "optimal", (ref.notes, tiny.notes)
+    assert tiny.relaxed and tiny.max_violation <= 1e-7
+    assert abs(tiny.eps / 1e-16 - ref.eps) <= REL * ref.eps
+
+
+def test_far_infeasible_state(ipm, cstr_form):
+    """[100, 1000]: (13a) and (13b) contradict each other; the embedding ends with a Farkas
+    certificate, which sdmpc verifies in numpy (or the result is 'failed', never 'optimal')."""
+    x = np.array([100.0, 1000.0])
+    sol = ipm.solve(x)
+    assert sol.status in ("infeasible", "failed"), sol.summary()
+    if sol.status == "infeasible":
+        assert sol.farkas is not None and sol.farkas.verified
+        theta, _ = cstr_form.theta(x)
+        assert check_farkas(cstr_form, cstr_form.rhs(theta), sol.Z).verified
+
+
+def test_iteration_cap_is_respected(cstr_form, cstr):
+    solver = sdmpc.backends.get("ipm").setup(cstr_form, max_iter=3)
+    sol = solver.solve(cstr.x0)
+    assert sol.iterations <= 3
+    assert sol.status != "optimal"      # 3 iterations cannot reach the certificate's accuracy
+    theta, _ = cstr_form.theta(cstr.x0)
+    raw = solver.solve_conic(cstr_form.rhs(theta))
+    assert raw.iterations <= 3 and raw.solver_status == "max iterations"
+
+
+def test_warm_start_is_used_and_certified(cstr_form):
+    """Warm starts from the previous (y, Z) change the path, not the answer."""
+    states = [np.array([0.1, 2.0]), np.array([0.09, 1.6]), np.array([0.08, 1.3])]
+    cold = sdmpc.backends.get("ipm").setup(cstr_form)
+    warm = sdmpc.backends.get("ipm").setup(cstr_form, warm_start=True)
+    for i, x in enumerate(states):
+        a, b = cold.solve(x), warm.solve(x)
+        assert a.status == b.status == "optimal", (a.notes, b.notes)
+        assert abs(a.eps - b.eps) <= REL * a.eps
+    theta, _ = cstr_form.theta(states[-1])
+    raw = warm.solve_conic(cstr_form.rhs(theta))
+    assert raw.info["warm"] is True
+
+
+@pytest.mark.parametrize("opts, match", [
+    ({"max_iters": 10}, "unknown ipm option 'max_iters'"),
+    ({"max_iter": 0}, "max_iter must be an integer >= 1"),
+    ({"tol_feas": -1.0}, "tol_feas must be a number > 0"),
+    ({"step": 1.5}, r"step must be a number in \(0, 1\)"),
+])
+def test_bad_options(cstr_form, opts, match):
+    with pytest.raises(ValueError, match=match):
+        sdmpc.backends.get("ipm").setup(cstr_form, **opts)
