@@ -20,11 +20,12 @@ import argparse
 import platform
 import time
 import timeit
+import warnings
 
 import numpy as np
 
 import sdmpc
-from sdmpc.mpc import OnlineMPC
+from sdmpc.mpc import FirstSolveError, InfeasibleStartError, OnlineMPC
 from sdmpc.backends.clarabel_ import DEFAULTS as CLARABEL_DEFAULTS
 
 
@@ -88,28 +89,43 @@ def main(argv=None):
     # ---- on-line MPC step (sdmpc), solver data reused
     ctrl = OnlineMPC(p, backend="clarabel")
     Xs = X[:n_solve]
-    on_wall, on_solver = [], []
+    on_wall, on_solver, on_failed = [], [], []
     for x in Xs:
         ctrl.reset()                      # each state a first solve: no fallback logic involved
         t = time.perf_counter()
-        ctrl(x)
+        try:
+            ctrl(x)
+        except (FirstSolveError, InfeasibleStartError) as exc:
+            on_failed.append(f"{x.round(4).tolist()}: {str(exc)[:100]}")
+            continue
         on_wall.append(time.perf_counter() - t)
         on_solver.append(ctrl.records[-1]["solve_time"])
     eps_sdmpc = [ctrl.solver.solve(x).eps for x in Xs[:3]]
 
     # ---- CVXPY-parametric re-solve of the same conic program
+    import cvxpy as cp
     form = sdmpc.formulate(p)
     prob, theta, y = cvxpy_parametric(form)
     opts = {k: v for k, v in CLARABEL_DEFAULTS.items() if k != "verbose"}
-    cv_wall, cv_eps = [], []
+    cv_wall, cv_eps, cv_status = [], [], []
     for j, x in enumerate(Xs):
         th, s = form.theta(x)
         theta.value = th
         t = time.perf_counter()
-        prob.solve(solver="CLARABEL", **opts)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")          # "may be inaccurate": counted below
+                prob.solve(solver="CLARABEL", **opts)
+        except cp.error.SolverError:
+            cv_status.append("SolverError")
+            cv_eps.append(np.nan)
+            continue                                     # left out of the median
         dt = time.perf_counter() - t
+        cv_status.append(prob.status)
         if j > 0:                        # the first solve compiles the DPP problem
             cv_wall.append(dt)
+        else:
+            t_compile = dt
         cv_eps.append(float(prob.value) * s * s if prob.value is not None else np.nan)
 
     t_on, t_on_solver, t_cv = (float(np.median(v)) for v in (on_wall, on_solver, cv_wall))
@@ -121,9 +137,10 @@ def main(argv=None):
         ("look-up tab.index(x)", t_index, f"median over {len(X)} states x 5 x 500 calls"),
         ("controller call tab(x)", t_call, "look-up + K_i x + record"),
         ("batch tab.index(X), per state", t_batch, f"{Xb.shape[0]} states in one call"),
-        ("on-line step OnlineMPC(x)", t_on, f"median over {len(Xs)} states (solve + certificate + gain)"),
+        ("on-line step OnlineMPC(x)", t_on, f"median over {len(on_wall)} states (solve + certificate + gain)"),
         ("  of which Clarabel's solve time", t_on_solver, "as reported by the solver"),
         ("CVXPY-parametric re-solve", t_cv, f"median over {len(cv_wall)} re-solves (DPP, Clarabel)"),
+        ("  CVXPY first solve (compiles)", t_compile, "not in the median"),
     ]
     print(f"\n{'operation':36s} {'median':>12s}  {'vs look-up':>11s}  note")
     for name, t, note in rows:
@@ -132,6 +149,14 @@ def main(argv=None):
     print(f"CVXPY-parametric / tab(x) call = {t_cv / t_call:10.0f}x")
     print(f"on-line step / look-up         = {t_on / t_index:10.0f}x")
     print(f"look-up per call               = {t_index * 1e6:10.2f} us  (target <= 10 us)")
+    if on_failed:
+        print(f"on-line first solves without a certified solution (left out of the median): "
+              f"{len(on_failed)} of {len(Xs)}")
+        for line in on_failed:
+            print(f"  {line}")
+    bad = [st for st in cv_status if st != "optimal"]
+    print(f"CVXPY statuses: {len(cv_status) - len(bad)} optimal, {len(bad)} other {sorted(set(bad))} "
+          f"(failures left out of the median)")
     rel = [abs(a - b) / b for a, b in zip(cv_eps[:3], eps_sdmpc)]
     print(f"check: CVXPY-parametric eps vs sdmpc eps on the first 3 states, max rel. diff = {max(rel):.1e}")
 

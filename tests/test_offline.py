@@ -102,6 +102,18 @@ def test_lookup_matches_the_definition(cstr_table):
     assert [general.index(x) for x in Xin[:50]] == list(idx[:50])
 
 
+def test_lookup_without_provable_order_takes_the_general_path(cstr_table):
+    tab = cstr_table
+    # entries 3 and 4 made equal: the values tie, no binary search, still "the largest i"
+    sel = [0, 1, 2, 3, 3, 5]
+    dup = OfflineMPC(tab.problem, tab.states[sel], tab.M[sel], tab.L[sel], tab.N[sel], tab.eps[sel])
+    assert not dup._ordered
+    x = 0.6 * tab.states[3]
+    assert x @ tab.M_inv[3] @ x <= 1 < x @ tab.M_inv[5] @ x
+    assert dup.index(x) == 4
+    np.testing.assert_array_equal(dup.index(np.array([x, tab.states[1]])), [4, 1])
+
+
 def test_records_and_reset(cstr, cstr_table):
     tab = cstr_table
     tab.reset()

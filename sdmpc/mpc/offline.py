@@ -185,13 +185,14 @@ class OfflineMPC:
         self.build_time = float("nan")
         self.records: list = []
 
-        # look-up data, built once: q_i(x) = vec(x x^T) . vec(M_i^-1), all i in one product
+        # look-up data, built once: x @ _Mcat = [x^T M_0^-1, ..., x^T M_{n_e-1}^-1] (symmetric)
         self._n, self._n_e = n, n_e
-        self._W = np.ascontiguousarray(M_inv.reshape(n_e, n * n).T)        # (n*n, n_e)
         self._Mcat = np.ascontiguousarray(M_inv.transpose(1, 0, 2).reshape(n, n_e * n))
         self._limit = 1.0 + self.tol
         self._shape1 = (n,)
-        self._K_list = list(self.K)
+        self._m, self._off = m, n_e * n
+        K_cat = self.K.transpose(2, 0, 1).reshape(n, n_e * m)          # x @ K_cat = [K_0 x, ...]
+        self._big = np.ascontiguousarray(np.hstack([self._Mcat, K_cat]))
         self._ordered = self._strictly_ordered(M_inv)
         self._online = None
         if outside == "online":
@@ -204,11 +205,12 @@ class OfflineMPC:
     def _strictly_ordered(M_inv) -> bool:
         """True when the computed x^T M_i^-1 x increase strictly with i for every x != 0.
 
-        The rounding error of one computed value is below (n^2 + 2) u ||M_i^-1||_F ||x||^2
-        (u the unit round-off), and the exact values differ by at least
-        lambda_min(M_i^-1 - M_{i-1}^-1) ||x||^2; a gap above twice the error bound (with a
-        factor 4 of room) makes the order of the computed values certain, so the look-up can
-        binary-search them. Nested tables satisfy this unless two entries nearly coincide.
+        The rounding error of one computed value ``(x^T M_i^-1) x`` is below about
+        2 (n + 1) u ||M_i^-1||_F ||x||^2 (u the unit round-off), and the exact values differ by
+        at least lambda_min(M_i^-1 - M_{i-1}^-1) ||x||^2; a gap above 8 (n^2 + 2) u ||M^-1||_F
+        (more than twice the error bound) makes the order of the computed values certain, so
+        the look-up can binary-search them. Nested tables satisfy this unless two entries
+        nearly coincide; otherwise the look-up takes the general path.
         """
         n_e, n = M_inv.shape[0], M_inv.shape[1]
         if n_e < 2:
@@ -350,15 +352,21 @@ class OfflineMPC:
         """x^T M_i^-1 x for every entry i: shape (n_e,) for a state, (N, n_e) for a batch."""
         X = np.asarray(x, dtype=float)
         if X.shape == self._shape1:
-            return (X[:, None] * X).reshape(-1) @ self._W
+            return (X @ self._Mcat).reshape(self._n_e, self._n) @ X
         if X.ndim == 2 and X.shape[1] == self._n:
             Y = (X @ self._Mcat).reshape(X.shape[0], self._n_e, self._n)
             return np.einsum("bkj,bj->bk", Y, X)
         raise ValueError(f"x must have shape ({self._n},) or (N, {self._n}), got {X.shape}")
 
-    def _index1(self, X: np.ndarray) -> int:
-        """The look-up for one state (an (n,) float array): the hot path, a few numpy calls."""
-        q = (X[:, None] * X).reshape(-1) @ self._W
+    def _lookup1(self, X: np.ndarray):
+        """The look-up for one state (an (n,) float array): the hot path, a few numpy calls.
+
+        One product ``X @ [M_0^-1 ... M_{n_e-1}^-1 | K_0^T ... K_{n_e-1}^T]`` gives every
+        ``M_i^-1 x`` and every ``K_i x`` at once; a second gives all ``x^T M_i^-1 x``.
+        Returns (i, Z) with i = -1 outside the table.
+        """
+        Z = X @ self._big
+        q = Z[:self._off].reshape(self._n_e, self._n) @ X
         if self._ordered:
             # q_0 < q_1 < ... exactly in floating point (checked on construction): the largest
             # i with q_i <= 1 + tol is a binary search in numpy
@@ -370,7 +378,7 @@ class OfflineMPC:
                 i = -1
         if i < 0 and self._online is None:
             self._raise_outside(X, float(q[0]))
-        return i
+        return i, Z
 
     def index(self, x):
         """0-based index of the smallest ellipsoid containing x (the largest i with
@@ -380,7 +388,7 @@ class OfflineMPC:
         """
         X = np.asarray(x, dtype=float)
         if X.shape == self._shape1:
-            return self._index1(X)
+            return self._lookup1(X)[0]
         q = self.values(X)
         ok = q <= self._limit
         if self._ordered:
@@ -415,11 +423,11 @@ class OfflineMPC:
         """
         X = np.asarray(x, dtype=float)
         if X.shape == self._shape1:
-            i = self._index1(X)
+            i, Z = self._lookup1(X)
             if i >= 0:
-                u = self._K_list[i] @ X
+                j = self._off + i * self._m
                 self.records.append({"index": i, "source": "table"})
-                return u
+                return Z[j:j + self._m]
             sol = self._solve_online(X)
             self.records.append({"index": -1, "source": "online", "eps": sol.eps,
                                  "status": sol.status, "solve_time": sol.solve_time,
