@@ -50,6 +50,40 @@ def _vector(text: str | None, n: int, what: str):
     return v
 
 
+def _sampling(text: str | None, ex):
+    from .sim import ConstantSampling, UniformSampling
+
+    p = ex.problem
+    if text is None:
+        return UniformSampling(ex.delta_min or 0.5 * p.delta_max, p.delta_max)
+    kind, _, rest = text.partition(":")
+    try:
+        vals = [float(v) for v in rest.split(",")] if rest else []
+    except ValueError:
+        raise UsageError(f"--sampling: numbers expected after ':', got {text!r}") from None
+    if kind == "uniform" and len(vals) == 2:
+        return UniformSampling(*vals)
+    if kind == "constant" and len(vals) == 1:
+        return ConstantSampling(vals[0])
+    raise UsageError(f"--sampling must be uniform:DMIN,DMAX or constant:DELTA, got {text!r}")
+
+
+def _uncertainty(text: str | None):
+    from .sim import FixedVertex, FixedWeights, RandomVertices
+
+    if text is None or text == "random":
+        return RandomVertices()
+    kind, _, rest = text.partition(":")
+    try:
+        if kind == "vertex":
+            return FixedVertex(int(rest))
+        if kind == "weights":
+            return FixedWeights([float(v) for v in rest.split(",")])
+    except ValueError as exc:
+        raise UsageError(f"--uncertainty {text!r}: {exc}") from None
+    raise UsageError(f"--uncertainty must be random, vertex:L or weights:A1,A2,..., got {text!r}")
+
+
 def _fmt(value, spec):
     if value is None:
         return "-"
@@ -131,10 +165,162 @@ def _cmd_compare(args) -> int:
     for r in result.rows:
         if r["reason"]:
             console.print(f"  [bold]{r['backend']}[/bold]: {r['reason']}", highlight=False)
+    ok = result.any_optimal
+    if args.closed_loop:
+        from .compare import CLOSED_LOOP_FIELDS, compare_closed_loop
+
+        controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        runnable = [r["backend"] for r in result.rows if r["status"] not in ("unavailable", "error")]
+        with Progress(console=Console(stderr=True), transient=True) as bar:
+            task = bar.add_task("closed loops", total=None)
+            rows = compare_closed_loop(ex, runnable, controllers, seed=args.seed, t_final=args.t_final,
+                                       sampling=_sampling(args.sampling, ex), x0=x,
+                                       progress=lambda name: bar.update(task, description=f"closed loop {name}"))
+        cl_cols = [
+            ("controller", lambda r: r["controller"], "left"),
+            ("backend", lambda r: r["backend"], "left"),
+            ("J", lambda r: _fmt(r["J"], ".6g"), "right"),
+            ("gamma(t0)", lambda r: _fmt(r["gamma0"], ".6g"), "right"),
+            ("J/gamma(t0)", lambda r: _fmt(r["ratio"], ".3g"), "right"),
+            ("max constraint", lambda r: _fmt(r["max_constraint"], ".4f"), "right"),
+            ("steps", lambda r: _fmt(r["steps"], "d"), "right"),
+            ("ms/step (med)", lambda r: _fmt(None if r["step_time_median"] is None else 1e3 * r["step_time_median"], ".2f"), "right"),
+            ("fallbacks", lambda r: _fmt(r["fallbacks"], "d"), "right"),
+            ("converged", lambda r: "-" if r["converged"] is None else ("yes" if r["converged"] else "no"), "left"),
+        ]
+        _print_rows(console, f"closed loops from x = {np.array2string(np.asarray(x), precision=4)}, seed {args.seed}, "
+                             f"t_final {args.t_final:g} (off-line: gamma = eps_1, no bound by Theorem 2; "
+                             "nominal: no bound)", cl_cols, rows)
+        for r in rows:
+            if r["error"]:
+                console.print(f"  [bold]{r['controller']}/{r['backend']}[/bold]: {r['error']}", highlight=False)
+        out["closed_loop"] = [{k: r[k] for k in CLOSED_LOOP_FIELDS} for r in rows]
+        online_bad = [r for r in rows if r["controller"] == "online" and r["J"] is not None
+                      and r["J"] > r["gamma0"] * (1 + 1e-6)]
+        if online_bad:
+            console.print("[bold red]!!! on-line MPC exceeded its guaranteed cost bound[/bold red]")
+            ok = False
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2, default=float) + "\n")
         console.print(f"wrote {args.json}")
-    return EXIT_OK if result.any_optimal else EXIT_PROBLEM
+    return EXIT_OK if ok else EXIT_PROBLEM
+
+
+# ----------------------------------------------------------------------------- simulate / offline
+def _controller(args, ex):
+    from .mpc.offline import OfflineMPC
+    from .mpc.online import OnlineMPC
+
+    p = ex.problem
+    if args.controller == "online":
+        return OnlineMPC(p, backend=args.backend)
+    if args.controller == "offline":
+        if getattr(args, "table", None):
+            return OfflineMPC.load(args.table, problem=p)
+        if ex.offline_states is None:
+            raise UsageError(f"example {ex.name!r} has no offline_states: give --table")
+        return OfflineMPC.build(p, ex.offline_states, backend=args.backend)
+    from .baselines import NominalMPC
+    return NominalMPC(p, horizon=args.horizon)
+
+
+def _run_and_report(args, ex, ctrl) -> int:
+    from . import plot
+    from .sim import simulate
+
+    x0 = _vector(args.x0, ex.problem.n, "x0")
+    x0 = ex.x0 if x0 is None else x0
+    if x0 is None:
+        raise UsageError(f"example {ex.name!r} has no x0: give --x0")
+    traj = simulate(ex.problem, ctrl, x0, args.t_final, sampling=_sampling(args.sampling, ex),
+                    uncertainty=_uncertainty(args.uncertainty), seed=args.seed)
+    recs = getattr(ctrl, "records", None) or []
+    kind = type(ctrl).__name__
+    gamma0 = None
+    if kind == "OnlineMPC" and recs:
+        gamma0 = float(recs[0]["gamma"])
+    elif kind == "OfflineMPC":
+        gamma0 = float(ctrl.eps[0])
+    print(f"{kind} on {ex.name} from x0 = {np.array2string(np.asarray(x0), precision=4)}, seed {traj.seed}, "
+          f"{len(traj.steps)} steps over {args.t_final:g} s")
+    print(f"  J = {traj.cost:.6g}", end="")
+    if gamma0 is not None:
+        label = "gamma(t0)" if kind == "OnlineMPC" else "eps_1 (no bound: Theorem 2)"
+        print(f", {label} = {gamma0:.6g}, ratio = {traj.cost / gamma0:.3g}", end="")
+    print(f"\n  max |C x + D u| between samples = {traj.max_constraint:.6f} (must be <= 1)")
+    print(f"  ||x(t_final)|| = {np.linalg.norm(traj.x_final):.3e}; fallbacks = {traj.n_fallbacks}; "
+          f"median controller time = {1e3 * np.median(traj.controller_times):.3f} ms")
+    if args.plot:
+        fig = plot.trajectory(traj, ex.problem, title=f"{kind} on {ex.name}")
+        fig.savefig(args.plot, dpi=120)
+        print(f"wrote {args.plot}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({
+            "example": ex.name, "controller": kind, "seed": traj.seed, "x0": np.asarray(x0).tolist(),
+            "J": traj.cost, "gamma0": gamma0, "max_constraint": traj.max_constraint,
+            "steps": len(traj.steps), "fallbacks": traj.n_fallbacks,
+            "t_samples": traj.t_samples.tolist(), "x_samples": traj.x_samples.tolist(),
+            "u_samples": traj.u_samples.tolist()}, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    bad = traj.max_constraint > 1 + 1e-6 and kind in ("OnlineMPC", "OfflineMPC")
+    bad = bad or (kind == "OnlineMPC" and gamma0 is not None and traj.cost > gamma0 * (1 + 1e-6))
+    return EXIT_PROBLEM if bad else EXIT_OK
+
+
+def _cmd_simulate(args) -> int:
+    ex = _load(args)
+    return _run_and_report(args, ex, _controller(args, ex))
+
+
+def _cmd_offline_build(args) -> int:
+    from .mpc.offline import OfflineMPC
+
+    ex = _load(args)
+    states = ex.offline_states
+    if args.states:
+        try:
+            states = np.loadtxt(args.states, delimiter=",", ndmin=2)
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"--states {args.states!r}: {exc}") from None
+    if states is None:
+        raise UsageError(f"example {ex.name!r} has no offline_states: give --states FILE")
+    tab = OfflineMPC.build(ex.problem, states, backend=args.backend)
+    path = tab.save(args.out)
+    print(f"built {tab.n_e} nested ellipsoids for {ex.name} with {args.backend}; eps_1 = {tab.eps[0]:.6g}; "
+          f"saved {path}")
+    return EXIT_OK
+
+
+def _cmd_offline_run(args) -> int:
+    from .mpc.offline import OfflineMPC
+
+    ex = _load(args) if (args.example or args.problem) else None
+    tab = OfflineMPC.load(args.table, problem=None if ex is None else ex.problem)
+    if ex is None:
+        from .examples import Example
+        ex = Example(name=Path(args.table).stem, problem=tab.problem, x0=None,
+                     offline_states=tab.states, delta_min=None)
+    if args.x0 is None and ex.x0 is None:
+        args.x0 = ",".join(str(v) for v in tab.states[0])
+    return _run_and_report(args, ex, tab)
+
+
+def _add_run_options(p, *, controller: bool):
+    if controller:
+        p.add_argument("--controller", choices=("online", "offline", "nominal"), default="online",
+                       help="on-line MPC (Theorem 1), off-line table (Algorithm 1) or the nominal QP MPC")
+        p.add_argument("--backend", default="clarabel", help="SDP backend (default clarabel)")
+        p.add_argument("--table", metavar="FILE", help="offline: a table saved by `sdmpc offline build`")
+        p.add_argument("--horizon", type=int, default=20, help="nominal: QP horizon (default 20)")
+    p.add_argument("--x0", metavar="X1,X2,...", help="initial state (default: the example's x0)")
+    p.add_argument("--sampling", default=None, metavar="uniform:A,B|constant:D",
+                   help="sampling intervals (default uniform in [delta_min, delta_max])")
+    p.add_argument("--uncertainty", default="random", metavar="random|vertex:L|weights:A,...",
+                   help="realisation of the vertex weights (default: a random vertex per interval)")
+    p.add_argument("--seed", type=int, default=0, help="seed of sampling and uncertainty (default 0)")
+    p.add_argument("--t-final", type=float, default=3.0, help="simulated time (default 3 s)")
+    p.add_argument("--plot", metavar="OUT.png", help="write a figure of the closed loop")
+    p.add_argument("--json", metavar="OUT", help="write the run as JSON")
 
 
 # ----------------------------------------------------------------------------- masi
@@ -230,7 +416,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeat", type=int, default=3, metavar="N",
                    help="solves per backend; times are median and min over them (default 3)")
     p.add_argument("--json", metavar="OUT", help="also write the results as JSON")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="also simulate each backend's controller under the same sampling and uncertainty")
+    p.add_argument("--controllers", default="online", metavar="C1,C2",
+                   help="with --closed-loop: online, offline, nominal (default online)")
+    p.add_argument("--seed", type=int, default=0, help="with --closed-loop: seed of sampling and uncertainty")
+    p.add_argument("--t-final", type=float, default=2.0, help="with --closed-loop: simulated time (default 2 s)")
+    p.add_argument("--sampling", default=None, metavar="uniform:A,B|constant:D",
+                   help="with --closed-loop: sampling intervals (default uniform in [delta_min, delta_max])")
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("simulate", help="simulate one sampled-data closed loop",
+                       description="Simulate the closed loop with a CasADi integrator; constraints are "
+                                   "checked between samples. Exit code 1 when a robust controller violated a "
+                                   "constraint or the on-line MPC exceeded gamma(t0).")
+    _add_source(p)
+    _add_run_options(p, controller=True)
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("offline", help="build or run an off-line look-up table (Algorithm 1)")
+    osub = p.add_subparsers(dest="offline_command", metavar="build|run")
+    osub.required = True
+    b = osub.add_parser("build", help="build a table from the example's (or a file's) off-line states and save it")
+    _add_source(b)
+    b.add_argument("--states", metavar="FILE", help="CSV of off-line states, outermost first (default: the example's)")
+    b.add_argument("--backend", default="clarabel", help="SDP backend (default clarabel)")
+    b.add_argument("--out", default="table.npz", help="output file (default table.npz)")
+    b.set_defaults(func=_cmd_offline_build)
+    r = osub.add_parser("run", help="simulate the closed loop of a saved table")
+    r.add_argument("--table", required=True, metavar="FILE", help="a table saved by `sdmpc offline build`")
+    _add_source(r)
+    _add_run_options(r, controller=False)
+    r.set_defaults(func=_cmd_offline_run)
 
     p = sub.add_parser("masi", help="largest sampling interval for which Theorem 1 is certified feasible",
                        description="Certified bisection on delta_max: feasibility from a numpy-checked "

@@ -17,7 +17,8 @@ from . import backends as _backends
 from .formulation import TOL_SCALED_VIOLATION, TOL_VIOLATION, formulate
 from .problem import Problem
 
-__all__ = ["compare_backends", "BackendComparison", "ROW_FIELDS"]
+__all__ = ["compare_backends", "BackendComparison", "ROW_FIELDS", "compare_closed_loop",
+           "CLOSED_LOOP_FIELDS"]
 
 #: columns of a comparison row (and of the JSON "backends" list)
 ROW_FIELDS = ("backend", "status", "eps", "rel_dev", "max_violation", "scaled_violation", "gap",
@@ -105,3 +106,71 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
             r["rel_dev"] = (r["eps"] - best) / abs(best)
     return BackendComparison(x=np.asarray(x, dtype=float).ravel(), rows=rows, best_eps=best,
                              formulate_time=formulate_time, options=options)
+
+
+#: columns of a closed-loop comparison row (JSON "closed_loop" list)
+CLOSED_LOOP_FIELDS = ("controller", "backend", "J", "gamma0", "ratio", "max_constraint", "steps",
+                      "step_time_median", "fallbacks", "converged", "error")
+
+
+def compare_closed_loop(example, backends, controllers=("online",), *, seed: int = 0,
+                        t_final: float = 2.0, sampling=None, uncertainty=None, x0=None,
+                        simulator=None, progress=None, nominal_options=None) -> list:
+    """Every (controller, backend) runs the same closed loop: same x0, same sampling intervals
+    and the same uncertainty realisation (one seed). Returns one row per pair
+    (keys :data:`CLOSED_LOOP_FIELDS`); a controller that raises gets a row with the error.
+
+    ``gamma0`` is gamma(t0) of the on-line MPC (a certified bound: J <= gamma0), eps_1 of the
+    off-line table (Theorem 2 gives stability only, so J/eps_1 is reported, not checked) and
+    empty for the nominal MPC (no guarantee).
+    """
+    from .mpc.offline import OfflineMPC
+    from .mpc.online import OnlineMPC
+    from .sim import RandomVertices, Simulator, UniformSampling
+
+    p = example.problem
+    x0 = example.x0 if x0 is None else np.asarray(x0, dtype=float)
+    if x0 is None:
+        raise ValueError(f"example {example.name!r} has no x0: give one")
+    sim = simulator or Simulator(p)
+    if sampling is None:
+        sampling = UniformSampling(example.delta_min or 0.5 * p.delta_max, p.delta_max)
+    uncertainty = RandomVertices() if uncertainty is None else uncertainty
+    pairs = []
+    for c in controllers:
+        if c not in ("online", "offline", "nominal"):
+            raise ValueError(f"controllers must be among online, offline, nominal; got {c!r}")
+        pairs += [(c, b) for b in backends] if c != "nominal" else [(c, "-")]
+    rows = []
+    for c, b in pairs:
+        if progress is not None:
+            progress(f"{c}/{b}")
+        row = dict.fromkeys(CLOSED_LOOP_FIELDS)
+        row.update(controller=c, backend=b)
+        try:
+            if b != "-" and _backends.reason(b) is not None:
+                raise ValueError(f"backend unavailable: {_backends.reason(b)}")
+            if c == "online":
+                ctrl = OnlineMPC(p, backend=b)
+            elif c == "offline":
+                if example.offline_states is None:
+                    raise ValueError(f"example {example.name!r} has no offline_states")
+                ctrl = OfflineMPC.build(p, example.offline_states, backend=b)
+            else:
+                from .baselines import NominalMPC
+                ctrl = NominalMPC(p, **(nominal_options or {}))
+            traj = sim.run(ctrl, x0, t_final, sampling=sampling, uncertainty=uncertainty, seed=seed)
+            gamma0 = (float(ctrl.records[0]["gamma"]) if c == "online" else
+                      float(ctrl.eps[0]) if c == "offline" else None)
+            times = traj.controller_times
+            row.update(J=float(traj.cost), gamma0=gamma0,
+                       ratio=None if gamma0 is None else float(traj.cost) / gamma0,
+                       max_constraint=float(traj.max_constraint), steps=len(traj.steps),
+                       step_time_median=float(np.median(times)) if times.size else None,
+                       fallbacks=int(traj.n_fallbacks),
+                       converged=bool(np.linalg.norm(traj.x_final) <= 1e-2 * np.linalg.norm(x0)))
+            row["trajectory"] = traj
+        except Exception as exc:  # a row with the reason; the comparison goes on
+            row["error"] = f"{type(exc).__name__}: {exc}"
+        rows.append(row)
+    return rows

@@ -48,3 +48,31 @@ def test_entry_point_and_python_m():
     assert r.returncode == 0 and "--backends" in r.stdout
     r = subprocess.run([sys.executable, "-m", "sdmpc", "compare", "--repeat", "0"], capture_output=True, text=True)
     assert r.returncode == 2 and "--repeat" in r.stderr
+
+
+def test_simulate_offline_build_and_run(tmp_path, capsys):
+    png, js = tmp_path / "p.png", tmp_path / "s.json"
+    assert main(["simulate", "--example", "inverted-pendulum", "--controller", "nominal", "--t-final", "0.5",
+                 "--plot", str(png), "--json", str(js)]) == 0
+    assert png.stat().st_size > 10_000
+    data = json.loads(js.read_text())
+    assert data["controller"] == "NominalMPC" and data["steps"] == len(data["t_samples"])
+    table = tmp_path / "t.npz"
+    assert main(["offline", "build", "--example", "inverted-pendulum", "--out", str(table)]) == 0
+    assert main(["offline", "run", "--table", str(table), "--example", "inverted-pendulum", "--t-final", "0.5",
+                 "--sampling", "constant:0.1", "--uncertainty", "vertex:3"]) == 0
+    out = capsys.readouterr().out
+    assert "OfflineMPC" in out and "eps_1 (no bound: Theorem 2)" in out
+    # a table refuses another problem
+    assert main(["offline", "run", "--table", str(table), "--example", "cstr", "--t-final", "0.5"]) == 2
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["simulate", "--sampling", "uniform:0.1"], "--sampling must be uniform:DMIN,DMAX"),
+    (["simulate", "--sampling", "constant:0.5"], "delta"),
+    (["simulate", "--uncertainty", "vertex:9"], "vertex"),
+    (["simulate", "--x0", "1"], "--x0 must have 2 entries"),
+])
+def test_simulate_bad_input(argv, msg, capsys):
+    assert main(argv + ["--t-final", "0.2"]) == 2
+    assert msg in capsys.readouterr().err
