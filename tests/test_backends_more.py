@@ -179,3 +179,13 @@ def test_sdpa_gmp_worker_reuses_data_across_states(cstr, cstr_form):
     assert a.status == b.status == "optimal"
     assert a.max_violation < 1e-12 and a.gap < 1e-12          # multiple precision: ~1e-16 here
     assert abs(a.eps - CSTR_EPS_X0) <= 1e-7 * CSTR_EPS_X0
+
+
+def test_scs_cold_solves_do_not_depend_on_earlier_solves(cstr, cstr_form):
+    """SCS keeps adaptive state in its workspace; on one workspace, repeated 'cold' solves of
+    the CSTR at x0 drifted (eps 49.67, 67.54, 105.00 at 2 000 iterations). Each cold solve now
+    gets a fresh workspace, so they are identical."""
+    solver = sdmpc.backends.get("scs").setup(cstr_form, max_iters=300)
+    a, b = solver.solve(cstr.x0), solver.solve(cstr.x0)
+    assert a.iterations == b.iterations == 300
+    assert a.eps == b.eps

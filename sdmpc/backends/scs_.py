@@ -3,8 +3,12 @@
 SCS solves ``min c^T y  s.t.  A y + s = b,  s in K``; a PSD cone of size k takes the *lower*
 triangle of the slack matrix column by column with off-diagonals scaled by sqrt(2)
 (``svec_operator(form, "lower")``, checked by the hand-computable SDP in the tests). With
-``b = T h`` and ``A = -T G`` only ``b`` changes with the state: the SCS object (and its
-factorisation) is built once per form and updated with ``solver.update(b=...)``.
+``b = T h`` and ``A = -T G`` only ``b`` changes with the state: A, the cones and the settings
+are built once per form. A cold solve gets a fresh SCS workspace (its factorisation costs
+~20 ms beside a 0.5-25 s solve) because SCS carries state from one solve to the next even
+with ``warm_start=False``: four cold solves of the CSTR at x0 on one workspace (2 000
+iterations each) gave eps = 49.67, 67.54, 105.00, 131.76 (its adaptive scale persists). A
+warm solve re-uses the workspace on purpose (``solver.update(b=...)``).
 
 SCS is a first-order (ADMM) method. On the badly conditioned CSTR it does not converge: at
 100 000 iterations (~25 s here) it stops "solved (inaccurate - reached max_iters)" at
@@ -67,16 +71,20 @@ class ScsBackend(Backend):
         A = sp.csc_matrix(-(T @ form.G))
         b0 = T @ form.h0
         cone = {"s": [b.size for b in form.blocks]}
-        # built once: SCS factorises [rho_x I, A^T; A, -I] here; a new state only updates b
-        solver = scs.SCS({"A": A, "b": b0, "c": form.c.copy()}, cone, **settings)
-        return {"solver": solver, "T": T, "Tinv": svec_inverse(form, "lower"), "A": A}
+        return {"scs": scs, "settings": settings, "cone": cone, "c": form.c.copy(), "solver": None,
+                "T": T, "Tinv": svec_inverse(form, "lower"), "A": A}
 
     def _solve(self, data, h, warm):
         T = data["T"]
         b = T @ h
-        solver = data["solver"]
-        solver.update(b=b)
         t0 = time.perf_counter()
+        if warm is None or data["solver"] is None:
+            # fresh workspace: a cold solve must not depend on earlier solves (module docstring)
+            solver = data["scs"].SCS({"A": data["A"], "b": b, "c": data["c"]}, data["cone"], **data["settings"])
+            data["solver"] = solver
+        else:
+            solver = data["solver"]
+            solver.update(b=b)
         if warm is not None:
             y_prev, Z_prev = warm
             # slack of the previous point for the *new* right-hand side: s = b - A y
