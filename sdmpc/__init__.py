@@ -15,12 +15,15 @@ from .formulation import ConicForm, formulate
 from .feasibility import bisect_feasible, certified_feasibility, max_sampling_interval
 from .io import load_example
 from .mpc.offline import OfflineMPC
+from .mpc.online import OnlineMPC
 from .problem import MixedConstraintWarning, Problem
+from .sim import Trajectory, simulate
 from .solution import LMISolution
 
 __all__ = ["Problem", "MixedConstraintWarning", "ConicForm", "formulate", "solve_lmi", "LMISolution",
            "BackendUnavailable", "backends", "examples", "load_example",
-           "max_sampling_interval", "bisect_feasible", "certified_feasibility", "OfflineMPC"]
+           "max_sampling_interval", "bisect_feasible", "certified_feasibility", "OfflineMPC",
+           "OnlineMPC", "simulate", "Trajectory"]
 __version__ = "0.1.0"
 
 
