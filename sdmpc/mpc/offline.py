@@ -15,7 +15,9 @@ Numerical policy (the same as the core's, :mod:`sdmpc.formulation.lmi`):
   :func:`sdmpc.formulate` (``nesting=True``), imposed in the normalised coordinates of the
   solve at x_i (s = ||x_i||): the form's ``theta(x, M_prev)`` passes ``M_prev / s^2``, so the
   unnormalised ``M_{i-1}`` of the previous entry is handed over as it is;
-* every entry must be certified ("optimal" by sdmpc's numpy certificate and status rule), and
+* every entry must be certified: feasible by sdmpc's numpy certificate (an entry that is
+  feasible but whose optimality is not certified is accepted with an
+  :class:`OfflineEntryWarning`: Theorem 2 needs feasibility only), and
   on top of that the build checks in numpy, in the original coordinates, that
   ``M_{i-1} - M_i`` is positive definite (Cholesky) and that x_i lies in its own ellipsoid up to
   the membership tolerance. A step that fails any of these stops the build with
@@ -54,6 +56,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -78,6 +81,10 @@ MEMBERSHIP_TOL = 1e-6
 _OUTSIDE = ("raise", "online")
 _ARRAYS = ("states", "M", "M_inv", "L", "K", "N", "eps", "max_violation", "scaled_violation",
            "gap", "boundary", "nest_min_eig")
+
+
+class OfflineEntryWarning(UserWarning):
+    """An entry of the table is certified feasible but not certified optimal."""
 
 
 class OfflineBuildError(RuntimeError):
@@ -297,7 +304,14 @@ class OfflineMPC:
             else:
                 sol = first.solve(x)
             where = f"step {i} of Algorithm 1 (states[{i}] = {_fmt(x)})"
-            if sol.status != "optimal":
+            feasible = sol.certificate is not None and sol.certificate.feasible
+            if sol.status != "optimal" and feasible:
+                # Algorithm 1 and Theorem 2 need a feasible point, not the optimum: a certified
+                # feasible entry is valid (only possibly larger than necessary); say so
+                warnings.warn(f"{where}: certified feasible but optimality not certified "
+                              f"({sol.message}); the entry is valid, possibly not the smallest "
+                              f"ellipsoid", OfflineEntryWarning, stacklevel=2)
+            elif sol.status != "optimal":
                 raise OfflineBuildError(
                     f"{where} is {sol.status}, not certified: {sol.summary()}; worst block "
                     f"{sol.worst_block or 'n/a'}; {sol.message or 'no further evidence'}",
