@@ -54,7 +54,8 @@ DEFAULTS = {
     "tol_infeas": 1e-9,      # ||G^T Z||_inf / -<h, Z> for a Farkas certificate (check_farkas: 1e-6)
     "step": 0.99,            # fraction of the step to the boundary of the cone
     "dual_start": 0.1,       # cold start Z0 = dual_start * I (balances the initial residuals)
-    "warm_floor": 1e-6,      # warm start: eigenvalue floor relative to each block's largest
+    "warm_floor": 1e-8,      # warm start: eigenvalue floor of S relative to each block's largest
+    "warm_floor_dual": 1e-6, # ... and of Z
     "stall": 2,              # iterations without progress before returning the best iterate
     "verbose": False,
 }
@@ -106,7 +107,7 @@ class IpmBackend(Backend):
             if isinstance(opts[key], bool) or not isinstance(opts[key], (int, np.integer)) or opts[key] < 1:
                 raise ValueError(f"{key} must be an integer >= 1, got {opts[key]!r}")
             opts[key] = int(opts[key])
-        for key in ("tol_feas", "tol_dual", "tol_gap", "tol_compl", "tol_infeas", "dual_start", "warm_floor"):
+        for key in ("tol_feas", "tol_dual", "tol_gap", "tol_compl", "tol_infeas", "dual_start", "warm_floor", "warm_floor_dual"):
             try:
                 opts[key] = float(opts[key])
             except (TypeError, ValueError):
@@ -192,10 +193,10 @@ def _start(data, hi, warm):
         y0, Z0 = warm
         if y0 is not None and np.shape(y0) == (n,) and np.all(np.isfinite(y0)):
             y = np.array(y0, dtype=float)
-            rel = data.opts["warm_floor"]
-            S = _floor_eigenvalues(_split(data, hi + data.G @ y), rel)
+            S = _floor_eigenvalues(_split(data, hi + data.G @ y), data.opts["warm_floor"])
             if Z0 is not None and np.shape(Z0) == (data.perm.size,) and np.all(np.isfinite(Z0)):
-                Z = _floor_eigenvalues(_split(data, np.asarray(Z0, dtype=float)[data.perm]), rel)
+                Z = _floor_eigenvalues(_split(data, np.asarray(Z0, dtype=float)[data.perm]),
+                                       data.opts["warm_floor_dual"])
             else:
                 Z = [data.opts["dual_start"] * e for e in _eye_blocks(data)]
             sz = float(_join(S) @ _join(Z))
@@ -364,32 +365,72 @@ def _iterate(data, hb, hi, y, Si, Zi, tau, kappa, scal, rp, rd, rg, mu, eyes, ey
         Sh = B.T @ dy + hh * dtau + r2h
         return dy, Sh, D - Sh, dtau, (rt - kappa * dtau) / tau
 
-    def step_length(Sh, Zh, dtau, dkap):
-        """Largest alpha keeping lam + alpha Shat, lam + alpha Zhat PSD and tau, kappa >= 0."""
-        worst = 0.0
-        for (lam, _, _), s, g in zip(scal, sl, groups):
-            w = inv_sqrt[s]
-            X = np.concatenate([(Sh[s] * w).reshape(g.count, g.k, g.k), (Zh[s] * w).reshape(g.count, g.k, g.k)])
-            worst = max(worst, float(-np.linalg.eigvalsh(X)[:, 0].min()))
-        a = np.inf if worst <= 0 else 1.0 / worst
+    def step_length(Sh, Zh, dtau, dkap, cap):
+        """Largest alpha <= cap (to ~1.5 %, from below) keeping lam + alpha Shat and
+        lam + alpha Zhat PD and tau, kappa >= 0.
+
+        Found by bisection on batched Cholesky tests of I + alpha lam^-1/2 (.) lam^-1/2: on these
+        small blocks LAPACK's Cholesky costs ~1/20 of an eigenvalue solve, and ~8 tests beat
+        the exact eigvalsh (measured: ~40 % of the iteration time before).
+        """
+        a = cap
         if dtau < 0:
             a = min(a, -tau / dtau)
         if dkap < 0:
             a = min(a, -kappa / dkap)
-        return a
+        # all blocks zero-padded into one batch: one Cholesky call per test (per-call overhead
+        # of numpy's linalg dominates on these sizes)
+        X = np.zeros((2 * nblk, kmax, kmax))
+        for s, g, o0 in zip(sl, groups, blk0):
+            X[o0:o0 + g.count, :g.k, :g.k] = (Sh[s] * inv_sqrt[s]).reshape(g.count, g.k, g.k)
+            X[nblk + o0:nblk + o0 + g.count, :g.k, :g.k] = (Zh[s] * inv_sqrt[s]).reshape(g.count, g.k, g.k)
 
+        def interior(t):
+            try:
+                np.linalg.cholesky(eye_max + t * X)
+                return True
+            except np.linalg.LinAlgError:
+                return False
+
+        if interior(a):
+            return a
+        hi, lo = a, 0.5 * a
+        while not interior(lo):
+            hi, lo = lo, 0.5 * lo
+            if lo < 1e-12:
+                return 0.0
+        for _ in range(6):
+            mid = 0.5 * (lo + hi)
+            if interior(mid):
+                lo = mid
+            else:
+                hi = mid
+        return lo
+
+    kmax = max(g.k for g in groups)
+    nblk = sum(g.count for g in groups)
+    blk0 = np.cumsum([0] + [g.count for g in groups])[:-1]
+    eye_max = np.eye(kmax)
     rph = scale(rp)
     # predictor (affine scaling): residuals and complementarity to zero
     dy, Sh, Zh, dtau, dkap = lin_solve(-rd, -rph, -rg, -lam2, -tau * kappa)
-    a_aff = min(1.0, step_length(Sh, Zh, dtau, dkap))
+    a_aff = step_length(Sh, Zh, dtau, dkap, 1.0)
     sigma = (1.0 - a_aff) ** 3
     # corrector: residuals reduced by (1 - sigma), centring sigma*mu, second-order term
     sz_ = _join([_sym(Sh[s].reshape(g.count, g.k, g.k) @ Zh[s].reshape(g.count, g.k, g.k))
                  for s, g in zip(sl, groups)])
     rc = -lam2 + sigma * mu * eye - sz_
     rt = -tau * kappa + sigma * mu - dtau * dkap
-    dy, Sh, Zh, dtau, dkap = lin_solve(-(1 - sigma) * rd, -(1 - sigma) * rph, -(1 - sigma) * rg, rc, rt)
-    alpha = min(1.0, o["step"] * step_length(Sh, Zh, dtau, dkap))
+    r1, r2h, r3 = -(1 - sigma) * rd, -(1 - sigma) * rph, -(1 - sigma) * rg
+    dy, Sh, Zh, dtau, dkap = lin_solve(r1, r2h, r3, rc, rt)
+    alpha = min(1.0, o["step"] * step_length(Sh, Zh, dtau, dkap, 1.0 / o["step"]))
+    if alpha < 0.5 * a_aff:
+        # the second-order term can block the step far from the central path (seen on warm
+        # starts: alpha ~ 0.01 against a_aff ~ 0.6); then try the direction without it
+        d2 = lin_solve(r1, r2h, r3, -lam2 + sigma * mu * eye, -tau * kappa + sigma * mu)
+        a2 = min(1.0, o["step"] * step_length(*d2[1:], 1.0 / o["step"]))
+        if a2 > alpha:
+            (dy, Sh, Zh, dtau, dkap), alpha = d2, a2
     # scaling update in the scaled space: lam + alpha Shat = L1 L1^T, lam + alpha Zhat = L2 L2^T,
     # then S = (R L1)(R L1)^T and Z = (R^-T L2)(R^-T L2)^T give the new factors directly
     for _ in range(20):
