@@ -255,3 +255,11 @@ def test_bad_weights_raise(cstr):
     # rounding below zero is accepted and removed
     a = check_weights([1.0 + 1e-12, -1e-12, 0.0, 0.0], 4)
     assert np.all(a >= 0) and a.sum() == 1.0
+
+
+def test_prebuilt_simulator_must_match_problem(cstr, cstr_sim, pendulum):
+    K = np.zeros((2, 2))
+    tr = simulate(cstr.problem, StaticFeedback(K), cstr.x0, 0.1, simulator=cstr_sim)
+    assert tr.info["dense_points"] == cstr_sim.dense_points
+    with pytest.raises(ValueError, match="simulator was built for another problem"):
+        simulate(pendulum.problem, StaticFeedback(np.zeros((1, 2))), pendulum.x0, 0.1, simulator=cstr_sim)

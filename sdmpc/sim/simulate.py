@@ -268,6 +268,9 @@ def simulate(problem: Problem, controller, x0, t_final: float, sampling: Samplin
     """
     if simulator is None:
         simulator = Simulator(problem, dense_points)
-    elif simulator.problem is not problem and simulator.problem.fingerprint() != getattr(problem, "fingerprint", lambda: None)():
+    elif not isinstance(simulator, Simulator):
+        raise ValueError(f"simulator must be an sdmpc.sim.Simulator, got {type(simulator).__name__}")
+    elif simulator.problem is not problem and (
+            not isinstance(problem, Problem) or simulator.problem.fingerprint() != problem.fingerprint()):
         raise ValueError("simulator was built for another problem")
     return simulator.run(controller, x0, t_final, sampling=sampling, uncertainty=uncertainty, seed=seed)
