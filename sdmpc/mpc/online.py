@@ -151,7 +151,8 @@ class OnlineMPC:
         if not np.any(x):
             # at x = 0 the infimum eps = 0 is not attained, and u = K x = 0 for every gain
             rec.update(status="zero-state", gamma=0.0 if self.gamma is None else self.gamma, V=0.0,
-                       u=np.zeros(self.problem.m), time=time.perf_counter() - t0)
+                       u=np.zeros(self.problem.m), K=None if self.K is None else self.K.copy(),
+                       P=None if self.P is None else self.P.copy(), time=time.perf_counter() - t0)
             self.records.append(rec)
             return np.zeros(self.problem.m)
 

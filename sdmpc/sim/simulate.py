@@ -195,7 +195,7 @@ class Simulator:
             rec = records[-1] if records is not None and len(records) > n_rec else None
             h = min(delta, t_final - t)
             tau = t + h * np.arange(nd + 1) / nd
-            if not realisation.depends_on_state:
+            if not realisation.varies_within_interval:
                 a = check_weights(realisation.weights(k, t, x), nv, f"alpha at t = {t:g}")
                 Xi, qi = self.integrator.interval(x, u, a, h)
                 Ai = np.tile(a, (nd + 1, 1))

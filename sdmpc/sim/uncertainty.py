@@ -4,9 +4,10 @@ The plant is ``x' = sum_l alpha_l(t) (A_l x + B_l u)`` with ``alpha(t)`` in the 
 A realisation is an immutable description; :meth:`Uncertainty.bind` ties it to a problem and
 to the random generator of one simulation and returns a :class:`Realisation`, which the
 simulator asks ``weights(k, t, x)`` at the start of every dense sub-step (sampling interval k,
-time t, state x) and holds over that sub-step. ``depends_on_state`` tells the simulator whether
-the weights may change inside an interval (then it steps sub-step by sub-step; otherwise it
-integrates a whole interval in one call).
+time t, state x) and holds over that sub-step. ``varies_within_interval`` tells the simulator
+whether the weights may change inside a sampling interval (they depend on the state or switch
+by time: then it steps sub-step by sub-step; otherwise it asks once per interval and integrates
+the whole interval in one call).
 
 Every alpha is validated to lie in the simplex (entries >= 0 and sum 1, up to 1e-9).
 """
@@ -45,7 +46,7 @@ def check_weights(alpha, n_vertices: int, name: str = "alpha") -> np.ndarray:
 class Realisation:
     """alpha for one simulation: ``weights(k, t, x)``; see the module docstring."""
 
-    depends_on_state = False
+    varies_within_interval = False
 
     def weights(self, k: int, t: float, x: np.ndarray) -> np.ndarray:
         raise NotImplementedError
@@ -108,7 +109,7 @@ class _Random(Realisation):
         self._spec, self._nv, self._rng = spec, nv, rng
         self._slot = None
         self._alpha = None
-        self.depends_on_state = spec.switch_time is not None   # may switch inside an interval
+        self.varies_within_interval = spec.switch_time is not None   # switches by time, not at samples
 
     def _draw(self):
         if self._spec.mode == "vertex":
@@ -178,7 +179,7 @@ class RandomVertices(Uncertainty):
 
 
 class _Callable(Realisation):
-    depends_on_state = True
+    varies_within_interval = True
 
     def __init__(self, f, nv):
         self._f, self._nv = f, nv
