@@ -19,7 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import backends as _backends
-from .formulation import formulate, formulate_stabilisability
+from .formulation import DEFAULT_MARGIN, formulate
+from .formulation.feasibility import stabilisation_form
 from .problem import Problem
 from .solution import LMISolution, make_solution
 
@@ -51,7 +52,8 @@ class FeasibilityVerdict:
 def _solve_once(problem: Problem, x0, name: str, options: dict) -> LMISolution:
     cls = _backends.get(name)
     if x0 is None:
-        form = formulate_stabilisability(problem)
+        # strict (13c), (13d) with the core's margin, M >= I: a sampled-data gain exists at all
+        form = stabilisation_form(problem, margin=DEFAULT_MARGIN)
         solver = cls.setup(form, **options)
         raw = solver.solve_conic(form.h0)
         return make_solution(form, raw, form.h0, 1.0, np.zeros(problem.n), name)

@@ -19,7 +19,7 @@ import scipy.sparse as sp
 from ..problem import Problem
 from .lmi import DEFAULT_MARGIN, build_lmis
 
-__all__ = ["ConicForm", "Block", "formulate", "formulate_stabilisability", "svec_operator"]
+__all__ = ["ConicForm", "Block", "formulate", "svec_operator"]
 
 
 @dataclass(frozen=True)
@@ -180,9 +180,9 @@ class ConicForm:
 
 
 def _extract(problem: Problem, margin: float, scale_delta: bool, nesting: bool,
-             constraint_rows: bool, state_blocks: bool = True) -> ConicForm:
+             constraint_rows: bool) -> ConicForm:
     sym = build_lmis(problem, margin=margin, scale_delta=scale_delta, nesting=nesting,
-                     constraint_rows=constraint_rows, state_blocks=state_blocks)
+                     constraint_rows=constraint_rows)
     vecs, blocks, offset = [], [], 0
     for name, kind, S in sym.blocks:
         k = S.shape[0]
@@ -236,19 +236,6 @@ def formulate(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta: 
         form.relaxed = relaxed
         form.relaxed_index = np.concatenate([np.arange(b.offset, b.offset + b.size ** 2) for b in keep])
     return form
-
-
-def formulate_stabilisability(problem: Problem, *, margin: float = DEFAULT_MARGIN,
-                              scale_delta: bool = True) -> ConicForm:
-    """(13c), (13d) alone with the normalisation M >= I: no state, no constraint rows.
-
-    Feasible iff some gain K = L M^-1 with a quadratic cost certificate exists for every
-    sampling interval up to delta_max (the right-hand side is the constant ``h0``; solve it
-    with ``backend.solve_conic(form.h0)``).
-    """
-    if not isinstance(problem, Problem):
-        raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
-    return _extract(problem, margin, scale_delta, False, constraint_rows=False, state_blocks=False)
 
 
 def svec_operator(form: ConicForm, triangle: str = "upper") -> sp.csr_matrix:

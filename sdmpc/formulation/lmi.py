@@ -59,14 +59,8 @@ def _sym_matrix(entries: ca.SX, n: int) -> ca.SX:
 
 
 def build_lmis(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta: bool = True,
-               nesting: bool = False, constraint_rows: bool = True,
-               state_blocks: bool = True) -> SymbolicLMIs:
-    """Assemble (13a)-(13d) (and, for Algorithm 1, the nesting block) symbolically.
-
-    ``state_blocks=False`` leaves out (13a) and (13b) and adds the normalisation M - I >= 0
-    (block "norm"): the homogeneous LMIs (13c), (13d) alone, i.e. whether any sampled-data
-    gain with a quadratic cost certificate exists at this delta_max (stabilisability).
-    """
+               nesting: bool = False, constraint_rows: bool = True) -> SymbolicLMIs:
+    """Assemble (13a)-(13d) (and, for Algorithm 1, the nesting block) symbolically."""
     n, m = problem.n, problem.m
     n_sym = n * (n + 1) // 2
     yM = ca.SX.sym("M", n_sym)
@@ -108,14 +102,10 @@ def build_lmis(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta:
     dM = dmax * r * r      # coefficient of M in the scaled diagonal block
 
     blocks = []
-    if state_blocks:
-        # (13a): [[1, x^T], [x, M]] >= 0
-        blocks.append(("13a", "13a", ca.blockcat([[ca.SX(1), x_t.T], [x_t, M]])))
-    else:
-        # (13c), (13d) are homogeneous: fix the scale of M instead of (13a)
-        blocks.append(("norm", "norm", M - ca.DM.eye(n)))
+    # (13a): [[1, x^T], [x, M]] >= 0
+    blocks.append(("13a", "13a", ca.blockcat([[ca.SX(1), x_t.T], [x_t, M]])))
     # (13b): [[w, c M + d L], [*, M]] >= 0 for every constraint row j
-    if constraint_rows and state_blocks:
+    if constraint_rows:
         for j in range(problem.n_constraints):
             cj = ca.DM(problem.C[j : j + 1, :])
             dj = ca.DM(problem.D[j : j + 1, :])
