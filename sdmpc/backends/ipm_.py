@@ -55,7 +55,7 @@ DEFAULTS = {
     "step": 0.99,            # fraction of the step to the boundary of the cone
     "dual_start": 0.1,       # cold start Z0 = dual_start * I (balances the initial residuals)
     "warm_floor": 1e-8,      # warm start: eigenvalue floor of S relative to each block's largest
-    "warm_floor_dual": 1e-6, # ... and of Z
+    "warm_floor_dual": 1e-6, # ... and of Z (measured on CSTR closed loops: 1e-8 / 1e-6 best)
     "stall": 2,              # iterations without progress before returning the best iterate
     "verbose": False,
 }
@@ -421,7 +421,8 @@ def _iterate(data, hb, hi, y, Si, Zi, tau, kappa, scal, rp, rd, rg, mu, eyes, ey
                  for s, g in zip(sl, groups)])
     rc = -lam2 + sigma * mu * eye - sz_
     rt = -tau * kappa + sigma * mu - dtau * dkap
-    r1, r2h, r3 = -(1 - sigma) * rd, -(1 - sigma) * rph, -(1 - sigma) * rg
+    r1, r2, r3 = -(1 - sigma) * rd, -(1 - sigma) * rp, -(1 - sigma) * rg
+    r2h = -(1 - sigma) * rph
     dy, Sh, Zh, dtau, dkap = lin_solve(r1, r2h, r3, rc, rt)
     alpha = min(1.0, o["step"] * step_length(Sh, Zh, dtau, dkap, 1.0 / o["step"]))
     if alpha < 0.5 * a_aff:
@@ -448,7 +449,10 @@ def _iterate(data, hb, hi, y, Si, Zi, tau, kappa, scal, rp, rd, rg, mu, eyes, ey
         raise _Stop("step too small")
     if alpha < 1e-10:
         raise _Stop("step too small")
-    dS = _join([R @ Sh[s].reshape(R.shape) @ T(R, -1, -2) for R, s in zip(R_l, sl)])
+    # dS from the linearised primal equation itself (dS = G dy + h dtau + r2, exact in the
+    # original coordinates) rather than as R Shat R^T: the primal residual then falls by exactly
+    # 1 - alpha (1 - sigma) per step instead of drifting up near the optimum (seen: 5e-9 -> 3e-7)
+    dS = Gd @ dy + hi * dtau + r2
     dZ = _join([RiT @ Zh[s].reshape(Ri.shape) @ Ri for Ri, RiT, s in zip(Ri_l, RiT_l, sl)])
     if o["verbose"]:
         print(f"     a_aff={a_aff:.3f} sigma={sigma:.2e} alpha={alpha:.3f}")
