@@ -134,6 +134,7 @@ class Backend:
         theta, s = form.theta(x, M_prev)
         h = form.rhs(theta)
         sol = None
+        cert_time = 0.0
         w = theta[form.theta_slices["w"]][0]
         if self._data_relaxed is not None and w >= self.relax_rows_above:
             relaxed = form.relaxed
@@ -142,13 +143,20 @@ class Backend:
                 Z = None if raw.Z is None else form.pad_from_relaxed(raw.Z)
                 raw.Z = Z
                 raw.info["relaxed"] = True
+                tc = time.perf_counter()
                 cand = make_solution(form, raw, h, s, x, self.name)
+                cert_time = time.perf_counter() - tc
                 if cand.status in ("optimal", "infeasible"):
                     sol = cand
         if sol is None:
             raw = self._run(self._data, form, h)
+            tc = time.perf_counter()
             sol = make_solution(form, raw, h, s, x, self.name)
+            cert_time += time.perf_counter() - tc
         sol.setup_time = self.setup_time
         sol.wall_time = time.perf_counter() - t0
+        # seconds in sdmpc's numpy certificate and status rule (make_solution) of this call,
+        # reported apart from the solver's time (benchmarks/online_step.py)
+        sol.certificate_time = cert_time
         return sol
 

@@ -6,6 +6,15 @@ its full k x k matrix in column-major order — exactly the stacked layout of th
 back in the same layout. The default Cholesky KKT solver breaks down on the CSTR
 (design.md); the LDL one ("ldl") works and is the default here. Options are passed per call
 (``options=``), never through CVXOPT's global ``solvers.options``.
+
+Warm start (``warm_start=True``): CVXOPT needs a *strictly* interior primal slack and dual
+(``primalstart`` with ``x`` and ``ss``, ``dualstart`` with ``zs``; a missing ``ss`` is a
+KeyError, a slack on the cone's boundary a ValueError). The previous optimum lies on the
+boundary and its slack ``h + G y`` for the new right-hand side may be outside the cone, so
+each block is shifted inside by ``max(0, -lambda_min) + WARM_SHIFT * max(1, |lambda|_max)``
+(slack and dual alike). A warm attempt is capped at :data:`WARM_MAXITERS` iterations and
+re-solved cold when CVXOPT does not report "optimal": the warm start may save iterations
+but never costs a certified solution (benchmarks/online_step.py measures both).
 """
 from __future__ import annotations
 
@@ -20,6 +29,13 @@ from .base import Backend
 DEFAULTS = {"show_progress": False, "abstol": 1e-8, "reltol": 1e-8, "feastol": 1e-8,
             "maxiters": 100, "refinement": 2}
 KKT_SOLVERS = ("ldl", "ldl2", "qr", "chol", "chol2")
+#: relative shift of a warm start into the cone's interior. On the CSTR closed loop
+#: (benchmarks/online_step.py) 1e-8..1e-6 cut the iterations from ~30 to ~16; 1e-6 with
+#: ``refinement=1`` and 1e-2 once ran to the cap, hence the cold re-solve below
+WARM_SHIFT = 1e-7
+#: iteration cap of a warm attempt (cold CSTR solves take 26-32, successful warm ones 10-21;
+#: a failed attempt costs at most this many iterations before the cold re-solve)
+WARM_MAXITERS = 25
 
 
 def _symmetric_from_lower(Z: np.ndarray) -> np.ndarray:
@@ -45,32 +61,51 @@ class CvxoptBackend(Backend):
             Gs.append(spmatrix(Gb.data.tolist(), Gb.row.tolist(), Gb.col.tolist(), Gb.shape))
             spans.append((b.span, b.size))
         return {"solvers": solvers, "matrix": matrix, "c": matrix(form.c), "Gs": Gs,
-                "spans": spans, "kkt": kkt, "options": opts}
+                "spans": spans, "kkt": kkt, "options": opts, "G": G,
+                "warm_options": {**opts, "maxiters": min(int(opts["maxiters"]), WARM_MAXITERS)}}
+
+    @staticmethod
+    def _interior(stacked, spans, matrix):
+        """Each block of ``stacked`` (full, column-major) shifted strictly inside the PSD cone."""
+        out = []
+        for span, k in spans:
+            B = stacked[span].reshape((k, k), order="F")
+            B = 0.5 * (B + B.T)
+            lam = np.linalg.eigvalsh(B)
+            shift = max(0.0, -lam[0]) + WARM_SHIFT * max(1.0, float(np.max(np.abs(lam))))
+            out.append(matrix(B + shift * np.eye(k)))
+        return out
 
     def _solve(self, data, h, warm):
         matrix = data["matrix"]
         hs = [matrix(h[span].reshape((k, k), order="F")) for span, k in data["spans"]]
-        kwargs = {}
-        if warm is not None:
-            y, Z = warm
-            kwargs["primalstart"] = {"x": matrix(y)}
-            if Z is not None:
-                # a strictly interior start is required: nudge the previous dual inside the cone
-                kwargs["dualstart"] = {"zs": [matrix(Z[span].reshape((k, k), order="F") + 1e-8 * np.eye(k))
-                                              for span, k in data["spans"]]}
         t0 = time.perf_counter()
-        kkt = data["kkt"]
-        try:
-            res = data["solvers"].sdp(data["c"], Gs=data["Gs"], hs=hs, kktsolver=kkt,
-                                      options=data["options"], **kwargs)
-        except ArithmeticError:
-            # LDL occasionally breaks down on a near-singular KKT system (seen: ZeroDivisionError
-            # on a single-vertex problem at delta_max = 3e-3); QR is slower but robust
-            if kkt == "qr":
-                raise
-            kkt = "qr"
-            res = data["solvers"].sdp(data["c"], Gs=data["Gs"], hs=hs, kktsolver=kkt,
-                                      options=data["options"], **kwargs)
+        res, kkt, warm_used, iters = None, data["kkt"], False, 0
+        if warm is not None and warm[1] is not None:
+            y, Z = warm
+            # the previous point, moved strictly inside the cones (module docstring)
+            start = {"primalstart": {"x": matrix(y), "ss": self._interior(h + data["G"] @ y, data["spans"], matrix)},
+                     "dualstart": {"zs": self._interior(Z, data["spans"], matrix)}}
+            try:
+                res = data["solvers"].sdp(data["c"], Gs=data["Gs"], hs=hs, kktsolver=kkt,
+                                          options=data["warm_options"], **start)
+            except (ArithmeticError, ValueError):
+                res = None
+            if res is not None and res["status"] != "optimal":
+                iters, res = int(res.get("iterations") or 0), None      # fall back to a cold solve
+            warm_used = res is not None
+        if res is None:
+            try:
+                res = data["solvers"].sdp(data["c"], Gs=data["Gs"], hs=hs, kktsolver=kkt,
+                                          options=data["options"])
+            except ArithmeticError:
+                # LDL occasionally breaks down on a near-singular KKT system (seen: ZeroDivisionError
+                # on a single-vertex problem at delta_max = 3e-3); QR is slower but robust
+                if kkt == "qr":
+                    raise
+                kkt = "qr"
+                res = data["solvers"].sdp(data["c"], Gs=data["Gs"], hs=hs, kktsolver=kkt,
+                                          options=data["options"])
         elapsed = time.perf_counter() - t0
         status = res["status"]
         if status == "optimal":
@@ -87,5 +122,9 @@ class CvxoptBackend(Backend):
             # CVXOPT references only the lower triangle of each symmetric block: rebuild the
             # full symmetric matrix from it (its upper triangle is not meaningful)
             Z = np.concatenate([_symmetric_from_lower(np.array(z)).ravel(order="F") for z in res["zs"]])
+        info = {"kktsolver": kkt, "warm": warm_used}
+        if iters:
+            info["warm_failed_iterations"] = iters      # spent before the cold re-solve
+        total = None if res.get("iterations") is None else int(res["iterations"]) + iters
         return RawResult(y=y, Z=Z, outcome=outcome, solver_status=status,
-                         iterations=res.get("iterations"), solve_time=elapsed, info={"kktsolver": kkt})
+                         iterations=total, solve_time=elapsed, info=info)

@@ -77,19 +77,68 @@ class FarkasEvidence:
     message: str
 
 
+def _group_eigs(mats):
+    """Eigenvalues (ascending) of a stack of square matrices, symmetrised first."""
+    return np.linalg.eigvalsh(0.5 * (mats + mats.transpose(0, 2, 1)))
+
+
 def _block_eigs(form, stacked):
     """Eigenvalues of every block, as {block index: eigenvalue array}, vectorised per size."""
     out = {}
     for k, idx, pos in form.size_groups():
-        mats = stacked[pos].reshape(len(idx), k, k)
-        mats = 0.5 * (mats + mats.transpose(0, 2, 1))
-        lam = np.linalg.eigvalsh(mats)
+        lam = _group_eigs(stacked[pos].reshape(len(idx), k, k))
         for i, l in zip(idx, lam):
             out[int(i)] = l
     return out
 
 
+def _jacobi_scaled(mats):
+    """D^-1/2 S D^-1/2 with D = |diag S| floored (a congruence: PSD-ness is unchanged)."""
+    d = np.abs(np.diagonal(mats, axis1=1, axis2=2))
+    d = np.maximum(d, 1e-12 * d.max(axis=1, keepdims=True) + 1e-300)
+    r = 1.0 / np.sqrt(d)
+    return mats * r[:, :, None] * r[:, None, :]
+
+
+def _relative_violation(lam):
+    """Per block: max(0, -lambda_min) / max(1, max |lambda|), from ascending eigenvalues."""
+    return np.maximum(0.0, -lam[:, 0]) / np.maximum(1.0, np.maximum(-lam[:, 0], lam[:, -1]))
+
+
+def _all_violations(form, S, Z=None):
+    """Everything the certificate needs from the eigenvalues, one batched eigvalsh per size.
+
+    Per block size the primal blocks S_b, their Jacobi-scaled versions and (with a dual) the
+    dual blocks Z_b are stacked into one array and passed to a single ``eigvalsh`` call: the
+    on-line hot path then makes one LAPACK batch per size (3 for the CSTR) instead of one per
+    measure, and no per-block Python work beyond naming the results.
+    Returns (primal violation per block, lambda_min per block, worst scaled violation,
+    dual violation per block or None), block arrays in the order of ``form.blocks``.
+    """
+    nb = len(form.blocks)
+    viol = np.empty(nb)
+    lam_min = np.empty(nb)
+    dviol = np.empty(nb) if Z is not None else None
+    scaled = 0.0
+    for k, idx, pos in form.size_groups():
+        c = len(idx)
+        Sm = S[pos].reshape(c, k, k)
+        Sm = 0.5 * (Sm + Sm.transpose(0, 2, 1))
+        parts = [Sm, _jacobi_scaled(Sm)]
+        if Z is not None:
+            Zm = Z[pos].reshape(c, k, k)
+            parts.append(0.5 * (Zm + Zm.transpose(0, 2, 1)))
+        lam = np.linalg.eigvalsh(np.concatenate(parts))
+        viol[idx] = _relative_violation(lam[:c])
+        lam_min[idx] = lam[:c, 0]
+        scaled = max(scaled, float(np.max(-lam[c:2 * c, 0])))
+        if Z is not None:
+            dviol[idx] = _relative_violation(lam[2 * c:])
+    return viol, lam_min, max(0.0, scaled), dviol
+
+
 def _violations(form, stacked):
+    """{block name: relative violation} and the eigenvalues per block (not on the hot path)."""
     eigs = _block_eigs(form, stacked)
     viol = {}
     for i, b in enumerate(form.blocks):
@@ -104,10 +153,7 @@ def _scaled_violation(form, stacked) -> float:
     for k, idx, pos in form.size_groups():
         mats = stacked[pos].reshape(len(idx), k, k)
         mats = 0.5 * (mats + mats.transpose(0, 2, 1))
-        d = np.abs(np.diagonal(mats, axis1=1, axis2=2))
-        d = np.maximum(d, 1e-12 * d.max(axis=1, keepdims=True) + 1e-300)
-        r = 1.0 / np.sqrt(d)
-        lam = np.linalg.eigvalsh(mats * r[:, :, None] * r[:, None, :])[:, 0]
+        lam = np.linalg.eigvalsh(_jacobi_scaled(mats))[:, 0]
         worst = max(worst, float(np.max(-lam)))
     return max(0.0, worst)
 
@@ -118,8 +164,11 @@ def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None) -> 
     if not np.all(np.isfinite(y)):
         return Certificate(np.inf, "non-finite solution", {}, -np.inf, None, None, None, np.inf)
     S = form.slack(y, h)
-    viol, eigs = _violations(form, S)
-    strict = [float(eigs[i][0]) + form.margin for i, b in enumerate(form.blocks)
+    dual = Z is not None and bool(np.all(np.isfinite(Z)))
+    viol_arr, lam_min, scaled, dv = _all_violations(form, S, Z if dual else None)
+    blocks = form.blocks
+    viol = dict(zip([b.name for b in blocks], viol_arr.tolist()))
+    strict = [lam + form.margin for lam, b in zip(lam_min.tolist(), blocks)
               if b.kind in ("13c", "13d", "nest")]
     M = form.unpack(y)[0]
     try:
@@ -129,16 +178,15 @@ def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None) -> 
         viol["M>0"] = np.inf
     worst = max(viol, key=viol.get)
     gap = dres = dviol = None
-    if Z is not None and np.all(np.isfinite(Z)):
+    if dual:
         cy = float(form.c @ y)
         gap = abs(cy + float(h @ Z)) / max(1.0, abs(cy))
         dres = float(np.max(np.abs(form.G.T @ Z - form.c))) / max(1.0, float(np.max(np.abs(form.c))))
-        dv, _ = _violations(form, Z)
-        dviol = max(dv.values()) if dv else 0.0
+        dviol = float(dv.max()) if dv.size else 0.0
     return Certificate(
         max_violation=float(viol[worst]), worst_block=worst, block_violations=viol,
         strict_slack=min(strict) if strict else np.inf, gap=gap, dual_residual=dres,
-        dual_violation=dviol, scaled_violation=_scaled_violation(form, S),
+        dual_violation=dviol, scaled_violation=scaled,
     )
 
 
