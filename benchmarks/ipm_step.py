@@ -168,6 +168,10 @@ def main(argv=None):
         print(f"{k:18s} {med[k] * 1e3:13.2f} {np.median([r[1] for r in v]) * 1e3:8.2f} "
               f"{np.median(its) if its else float('nan'):6.0f} {str(ok):>11s} {med[k] / ref_cold:10.1f} "
               f"{med[k] / ref_warm:10.1f}")
+    for k, v in results.items():
+        st = sorted({r[4] for r in v})
+        if st != ["optimal"]:
+            print(f"  {k}: statuses {st} ({sum(r[4] != 'optimal' for r in v)} of {len(v)} not optimal)")
     e_ipm, e_cla = results["ipm cold"][0][3], results["clarabel"][0][3]
     print(f"\neps at x0: ipm {e_ipm:.6f} (pinned {PINNED_X0}, rel {abs(e_ipm - PINNED_X0) / PINNED_X0:.1e}); "
           f"clarabel {e_cla:.6f}; ipm vs clarabel rel {abs(e_ipm - e_cla) / e_cla:.1e}")

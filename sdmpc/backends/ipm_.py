@@ -21,11 +21,18 @@ matrix. This module solves it with
   precomputed once (``_prepare``): two batched matmuls per group and one (n x N)(N x n)
   product per iteration (N = sum of k^2), factored once per iteration by Cholesky;
 * **Mehrotra's predictor-corrector** (sigma = (1 - alpha_affine)^3, second-order correction in
-  the scaled space);
+  the scaled space; when the correction blocks the step, the plain centred direction is tried);
+  step lengths by bisection on batched Cholesky tests (LAPACK's eigenvalue solvers cost
+  ~30 us per 12 x 12 matrix on the development machine, its Cholesky ~1.5 us);
+* the primal step taken from the linearised equation ``dS = G dy + h dtau + r`` itself (the
+  primal residual then falls exactly as the Newton step intends), and at the end a
+  least-norm **dual polish** onto ``G^T Z = c`` (the dual residual is the last to converge);
 * a **warm start** from the previous step's (y, Z) (``warm_start=True``): the previous optimum
   is on the boundary of the cone, so S = h + G y and Z are moved to the interior (eigenvalues
-  floored at ``warm_floor`` relative to each block's largest) and the embedding restarts there
-  with tau = 1.
+  floored at ``warm_floor`` / ``warm_floor_dual`` relative to each block's largest) and the
+  embedding restarts there with tau = 1, kappa = <S, Z>/nu. On a CSTR closed loop this halves
+  the iterations (median 13 against 29 cold; benchmarks/README.md). A re-centring that raises
+  every eigen-pair's product to a common mu0 was tried and took more iterations.
 
 Near the optimum the Schur complement's condition number passes 1/eps_machine and progress
 stops at relative accuracies of about 1e-9 on the CSTR; the method then returns its best
@@ -69,6 +76,12 @@ class _Group:
     count: int
     F: np.ndarray
     pos: np.ndarray
+    Fk: np.ndarray = None     # the same F_i as (count, k, n k): [a, i k + b] = F_i[a, b]
+
+    def __post_init__(self):
+        if self.Fk is None:
+            c, n, k, _ = self.F.shape
+            self.Fk = np.ascontiguousarray(self.F.transpose(0, 2, 1, 3).reshape(c, k, n * k))
 
     @property
     def size(self) -> int:
@@ -319,8 +332,13 @@ def _iterate(data, hb, hi, y, Si, Zi, tau, kappa, scal, rp, rd, rg, mu, eyes, ey
     RiT_l = [T(Ri, -1, -2) for Ri in Ri_l]
     # ---------------------------------------------------------- Schur complement
     # P_i = R^-1 F_i R^-T per block (two batched matmuls per size group); B = [vec P_i]
-    B = np.concatenate([(Ri[:, None] @ g.F @ RiT[:, None]).transpose(1, 0, 2, 3).reshape(n, -1)
-                        for g, Ri, RiT in zip(groups, Ri_l, RiT_l)], axis=1)          # (n, N)
+    # as two batched (k x k)(k x n k) products per group on a precomputed layout of the F_i
+    # (measured 30 % faster than broadcasting (count, 1, k, k) @ (count, n, k, k))
+    Bp = []
+    for g, Ri, RiT in zip(groups, Ri_l, RiT_l):
+        X = (Ri @ g.Fk).reshape(g.count, g.k, n, g.k).transpose(0, 2, 1, 3).reshape(g.count, n * g.k, g.k)
+        Bp.append((X @ RiT).reshape(g.count, n, g.k * g.k).transpose(1, 0, 2).reshape(n, -1))
+    B = np.concatenate(Bp, axis=1)                                                     # (n, N)
     M = B @ B.T
     # Jacobi scaling before Cholesky keeps the pivots in range
     dm = np.sqrt(np.diag(M))
@@ -365,8 +383,8 @@ def _iterate(data, hb, hi, y, Si, Zi, tau, kappa, scal, rp, rd, rg, mu, eyes, ey
         Sh = B.T @ dy + hh * dtau + r2h
         return dy, Sh, D - Sh, dtau, (rt - kappa * dtau) / tau
 
-    def step_length(Sh, Zh, dtau, dkap, cap):
-        """Largest alpha <= cap (to ~1.5 %, from below) keeping lam + alpha Shat and
+    def step_length(Sh, Zh, dtau, dkap, cap, bisections=6):
+        """Largest alpha <= cap (to 2^-bisections relative, from below) keeping lam + alpha Shat and
         lam + alpha Zhat PD and tau, kappa >= 0.
 
         Found by bisection on batched Cholesky tests of I + alpha lam^-1/2 (.) lam^-1/2: on these
@@ -399,7 +417,7 @@ def _iterate(data, hb, hi, y, Si, Zi, tau, kappa, scal, rp, rd, rg, mu, eyes, ey
             hi, lo = lo, 0.5 * lo
             if lo < 1e-12:
                 return 0.0
-        for _ in range(6):
+        for _ in range(bisections):
             mid = 0.5 * (lo + hi)
             if interior(mid):
                 lo = mid
@@ -414,7 +432,7 @@ def _iterate(data, hb, hi, y, Si, Zi, tau, kappa, scal, rp, rd, rg, mu, eyes, ey
     rph = scale(rp)
     # predictor (affine scaling): residuals and complementarity to zero
     dy, Sh, Zh, dtau, dkap = lin_solve(-rd, -rph, -rg, -lam2, -tau * kappa)
-    a_aff = step_length(Sh, Zh, dtau, dkap, 1.0)
+    a_aff = step_length(Sh, Zh, dtau, dkap, 1.0, bisections=3)   # only sets sigma
     sigma = (1.0 - a_aff) ** 3
     # corrector: residuals reduced by (1 - sigma), centring sigma*mu, second-order term
     sz_ = _join([_sym(Sh[s].reshape(g.count, g.k, g.k) @ Zh[s].reshape(g.count, g.k, g.k))
