@@ -7,7 +7,7 @@ cost against the certified bound gamma(t0), the largest constraint value between
 number of fallbacks to the previous (K, P), and the controller time, and writes a PNG with the
 states, the inputs with their bounds, the sampling instants and gamma(t_k).
 
-    python examples/cstr_online.py [--seeds 3] [--t-final 3] [--backend clarabel] [--out cstr_online.png]
+    python examples/cstr_online.py [--seeds 3] [--t-final 3] [--backend clarabel] [--out cstr_online.png] [--dpi 120]
 """
 from __future__ import annotations
 
@@ -26,6 +26,7 @@ def main(argv=None):
     ap.add_argument("--t-final", type=float, default=3.0, help="simulated time in seconds")
     ap.add_argument("--backend", default="clarabel")
     ap.add_argument("--out", default="cstr_online.png", help="PNG to write")
+    ap.add_argument("--dpi", type=int, default=120, help="resolution of the PNG")
     args = ap.parse_args(argv)
     if args.seeds < 1:
         ap.error("--seeds must be >= 1")
@@ -53,7 +54,7 @@ def main(argv=None):
                 print(f"  seed {tr.seed} step {r['k']} (t = {s['t']:.3f}): kept the previous (K, P): "
                       f"{r['fallback_reason']}")
     fig = plot.trajectory(runs, p, title=f"CSTR, on-line MPC ({args.backend}): {args.seeds} seeded closed loops")
-    fig.savefig(args.out, dpi=120)
+    fig.savefig(args.out, dpi=args.dpi)
     print(f"figure written to {args.out}")
     return runs
 

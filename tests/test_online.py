@@ -3,7 +3,8 @@ monotone gamma, recursive-feasibility fallback, first-solve errors.
 
 One controller and one simulator per system are set up once per module, and the 10 seeded runs
 per system (UniformSampling(delta_min, delta_max), RandomVertices) are simulated once and shared
-by the property tests below.
+by the property tests below (marked ``slow``: the ~600 SDP solves of the two campaigns take
+~30-60 s on the 2-core machine; ``-m "not slow"`` skips them locally, CI runs them).
 
 Tolerances (solver-tolerance slack, stated once): the certificate accepts LMI violations up to
 1e-7 (relative, normalised) and the duality gap up to 1e-6 (sdmpc.formulation.certificate), and
@@ -52,6 +53,7 @@ def test_protocol():
     assert isinstance(OnlineMPC(sdmpc.examples.inverted_pendulum().problem), Controller)
 
 
+@pytest.mark.slow
 def test_guaranteed_cost(loop):
     """J(0, t_final) <= gamma(t0), and the stronger J(0, t_final) + x(t_f)^T P x(t_f) <= gamma(t0)
     (the Lyapunov function of the proof bounds the cost still to come)."""
@@ -63,6 +65,7 @@ def test_guaranteed_cost(loop):
         assert tr.cost + tr.x_final @ P_last @ tr.x_final <= g0 * (1 + REL)
 
 
+@pytest.mark.slow
 def test_dissipation_every_step(loop):
     """Per interval: J(t_k, t_{k+1}) + x_{k+1}^T P_k x_{k+1} <= x_k^T P_k x_k for the applied P_k
     (also on fallback steps), the inequality behind the guaranteed cost and stability."""
@@ -77,6 +80,7 @@ def test_dissipation_every_step(loop):
     assert worst <= 1 + REL
 
 
+@pytest.mark.slow
 def test_constraints_on_dense_grid(loop):
     _, _, sim, runs = loop
     assert sim.dense_points >= 4
@@ -84,6 +88,7 @@ def test_constraints_on_dense_grid(loop):
         assert tr.max_constraint <= 1 + REL
 
 
+@pytest.mark.slow
 def test_gamma_non_increasing(loop):
     _, _, _, runs = loop
     for tr in runs:
@@ -92,6 +97,7 @@ def test_gamma_non_increasing(loop):
         assert np.all(g[1:] <= g[:-1] * (1 + REL))
 
 
+@pytest.mark.slow
 def test_every_step_certified_or_fallen_back(loop):
     """No step applies an uncertified gain; a fallback keeps a (K, P) whose ellipsoid holds x."""
     _, ctrl, _, runs = loop
@@ -105,6 +111,7 @@ def test_every_step_certified_or_fallen_back(loop):
             np.testing.assert_allclose(s["u"], r["K"] @ s["x"], rtol=1e-12, atol=1e-300)
 
 
+@pytest.mark.slow
 def test_convergence(loop):
     ex, _, _, runs = loop
     x0 = np.linalg.norm(ex.x0)
@@ -226,6 +233,7 @@ def test_reset_zero_state_and_arguments(pendulum):
         OnlineMPC(sdmpc.examples.cstr().problem, backend=solver)
 
 
+@pytest.mark.slow
 def test_plot_overlays_runs(loop, tmp_path):
     from sdmpc import plot
 
@@ -234,10 +242,24 @@ def test_plot_overlays_runs(loop, tmp_path):
     fig = plot.trajectory(runs[:3], p, title=ex.name)
     assert len(fig.axes) == p.n + p.m + 1       # states, inputs, gamma panel
     out = tmp_path / "traj.png"
-    fig.savefig(out, dpi=60)
-    assert out.stat().st_size > 10_000
+    fig.savefig(out, dpi=40)
+    assert out.stat().st_size > 5_000
     # input bounds are drawn: the u panels carry the +-u_max lines
     xb, ub = plot.box_bounds(p)
     assert np.all(np.isfinite(ub))
     with pytest.raises(ValueError, match="labels must have one entry per trajectory"):
         plot.trajectory(runs[:2], p, labels=["a"])
+
+
+def test_example_script_writes_png(tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "cstr_online.py"
+    spec = importlib.util.spec_from_file_location("cstr_online_example", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "loop.png"
+    runs = mod.main(["--seeds", "1", "--t-final", "0.2", "--out", str(out), "--dpi", "40"])
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5_000
+    assert len(runs) == 1 and "J/gamma(t0)" in capsys.readouterr().out

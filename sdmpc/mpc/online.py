@@ -77,7 +77,8 @@ class OnlineMPC:
     call with ``k, x, u, eps`` (this solve's, nan if none), ``gamma`` (the bound of the (K, P)
     applied), ``K``, ``P`` (the applied gain and cost matrix), ``V`` (x^T P x), ``status, certified, max_violation,
     scaled_violation, gap, worst_block, solver_status, iterations, solve_time`` (the solver's
-    own time), ``wall_time`` (solve incl. certificate), ``time`` (the whole call), ``relaxed``,
+    own time), ``wall_time`` (solve incl. certificate), ``certificate_time`` (sdmpc's numpy
+    certificate and status rule alone), ``time`` (the whole call), ``relaxed``,
     ``accepted``, ``fallback``, ``fallback_reason``, ``in_ellipsoid`` (for a fallback: whether
     x^T P_prev x <= gamma_prev (1 + ELLIPSOID_TOL), the premise of the feasibility argument),
     ``notes``).
@@ -145,7 +146,8 @@ class OnlineMPC:
         rec = {"k": k, "x": x.copy(), "eps": float("nan"), "status": None, "certified": False,
                "max_violation": float("nan"), "scaled_violation": float("nan"), "gap": None,
                "worst_block": "", "solver_status": "", "iterations": None,
-               "solve_time": float("nan"), "wall_time": float("nan"), "relaxed": False,
+               "solve_time": float("nan"), "wall_time": float("nan"),
+               "certificate_time": float("nan"), "relaxed": False,
                "accepted": False, "fallback": False, "fallback_reason": None, "in_ellipsoid": None,
                "notes": ""}
         if not np.any(x):
@@ -170,6 +172,7 @@ class OnlineMPC:
                        scaled_violation=sol.scaled_violation, gap=sol.gap, worst_block=sol.worst_block,
                        solver_status=sol.solver_status, iterations=sol.iterations,
                        solve_time=sol.solve_time, wall_time=sol.wall_time, relaxed=sol.relaxed,
+                       certificate_time=getattr(sol, "certificate_time", float("nan")),
                        certified=bool(cert is not None and cert.feasible), notes=sol.message)
             reason = self._reject_reason(sol, rec["certified"])
 
@@ -191,10 +194,10 @@ class OnlineMPC:
     # ------------------------------------------------------------------ policy
     def _reject_reason(self, sol, certified: bool) -> str | None:
         """None if ``sol`` is to be applied, else why the previous (K, P) is kept."""
-        if sol.status == "optimal":
-            return None
         if sol.K is None or sol.P is None:
             return f"status {sol.status}: no gain ({sol.message or sol.solver_status})"
+        if sol.status == "optimal":
+            return None
         if sol.status == "inaccurate" and certified:
             if self.gamma is None or sol.eps <= self.gamma:
                 return None
