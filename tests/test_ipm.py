@@ -126,3 +126,11 @@ def test_warm_start_is_used_and_certified(cstr_form):
 def test_bad_options(cstr_form, opts, match):
     with pytest.raises(ValueError, match=match):
         sdmpc.backends.get("ipm").setup(cstr_form, **opts)
+
+
+def test_offline_build(cstr):
+    """Algorithm 1 with ipm: every entry certified, the nesting and x_i^T M_i^-1 x_i <= 1 checks
+    of OfflineMPC.build pass, and the eps agree with clarabel's table to 1e-5."""
+    ref = sdmpc.OfflineMPC.build(cstr.problem, cstr.offline_states, backend="clarabel")
+    tab = sdmpc.OfflineMPC.build(cstr.problem, cstr.offline_states, backend="ipm")
+    np.testing.assert_allclose(tab.eps, ref.eps, rtol=REL)

@@ -54,7 +54,8 @@ from .base import Backend
 #: to max(1, ||h||_inf) and max(1, ||c||_inf)), with room below its 1e-7 / 1e-6 tolerances.
 DEFAULTS = {
     "max_iter": 60,          # iteration cap (cold CSTR solves need ~30)
-    "tol_feas": 1e-9,        # primal residual ||S - h - G y||_inf, relative
+    "tol_feas": 1e-11,       # primal residual ||S - h - G y||_inf, relative (tight: OfflineMPC's
+                             # x^T M^-1 x <= 1 + 1e-6 check amplifies it by ||M^-1 x||^2 ~ 1e4)
     "tol_dual": 1e-5,        # dual residual ||G^T Z - c||_inf, relative, before the dual polish
     "tol_gap": 1e-8,         # relative duality gap |c^T y + <h, Z>|
     "tol_compl": 1e-7,       # relative complementarity <S, Z>
@@ -63,7 +64,7 @@ DEFAULTS = {
     "dual_start": 0.1,       # cold start Z0 = dual_start * I (balances the initial residuals)
     "warm_floor": 1e-8,      # warm start: eigenvalue floor of S relative to each block's largest
     "warm_floor_dual": 1e-6, # ... and of Z (measured on CSTR closed loops: 1e-8 / 1e-6 best)
-    "stall": 2,              # iterations without progress before returning the best iterate
+    "stall": 3,              # iterations without progress before returning the best iterate
     "verbose": False,
 }
 
