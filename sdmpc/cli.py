@@ -128,7 +128,8 @@ def _cmd_compare(args) -> int:
     names = None
     if args.backends:
         names = [b.strip().lower() for b in args.backends.split(",") if b.strip()]
-        unknown = [b for b in names if b not in backends.names()]
+        unknown = [b for b in names if (backends.reason(b) or "").startswith("unknown backend")
+                   or any(m not in backends.names() for m in b.split("+"))]
         if unknown:
             raise UsageError(f"--backends: unknown backend(s) {unknown}; known: {backends.names()}")
     console = _console()

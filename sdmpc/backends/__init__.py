@@ -2,7 +2,9 @@
 
 ``get(name)`` returns the backend class; ``get(name).setup(form, **options)`` builds its
 solver data once; ``.solve(x)`` re-solves for a state. ``available()`` lists the names whose
-solver imports (and, for MOSEK, is licensed) on this machine.
+solver imports (and, for MOSEK, is licensed) on this machine. A name like ``"clarabel+cvxopt"``
+is a chain (:mod:`sdmpc.backends.chain`): the next member is tried when one gives no certified
+answer.
 """
 from __future__ import annotations
 
@@ -36,6 +38,9 @@ def _load(name: str):
 
 def reason(name: str) -> str | None:
     """Why ``name`` cannot run here (None if it can)."""
+    if "+" in name:
+        why = [f"{m}: {reason(m)}" for m in name.split("+") if reason(m) is not None]
+        return "; ".join(why) or None
     if name not in _REGISTRY:
         return f"unknown backend (known: {names()})"
     try:
@@ -57,4 +62,8 @@ def get(name: str) -> type:
     why = reason(key)
     if why is not None:
         raise BackendUnavailable(name, why, available())
+    if "+" in key:
+        from .chain import chain_class
+
+        return chain_class(key.split("+"))
     return _load(key)
