@@ -39,11 +39,9 @@ def tiny_form():
                      margin=0.0, scale_delta=False, nesting=False)
 
 
-@pytest.mark.parametrize("name", core_backends())
-def test_hand_checkable_sdp(name):
-    form = tiny_form()
-    raw = sdmpc.backends.get(name).setup(form).solve_conic(form.h0)
-    assert raw.outcome == "solved", raw.solver_status
+def assert_hand_sdp_solution(form, raw, outcomes=("solved",)):
+    """The optimum and the dual of :func:`tiny_form`, in sdmpc's stacked layout."""
+    assert raw.outcome in outcomes, raw.solver_status
     r = 1 / np.sqrt(2)
     # the objective is exact to solver accuracy; y1, y2 only to ~sqrt(gap) (flat optimum)
     assert abs(form.c @ raw.y - (2 * np.sqrt(2) - r)) < 1e-7
@@ -56,6 +54,12 @@ def test_hand_checkable_sdp(name):
     for Zb in (Z1, raw.Z[4:].reshape(3, 3, order="F")):
         np.testing.assert_allclose(Zb, Zb.T, atol=1e-9)
         assert np.linalg.eigvalsh(Zb)[0] > -1e-7
+
+
+@pytest.mark.parametrize("name", core_backends())
+def test_hand_checkable_sdp(name):
+    form = tiny_form()
+    assert_hand_sdp_solution(form, sdmpc.backends.get(name).setup(form).solve_conic(form.h0))
 
 
 def test_registry_and_unavailable_errors():

@@ -14,7 +14,7 @@ import pytest
 import sdmpc
 from sdmpc.backends import sdpa_
 from sdmpc.formulation.certificate import TOL_GAP, TOL_SCALED_VIOLATION, TOL_VIOLATION
-from tests.test_backend_conventions import tiny_form
+from tests.test_backend_conventions import assert_hand_sdp_solution, tiny_form
 
 #: pinned CSTR optimum at x0 with the default margin 1e-9 (clarabel and cvxopt agree to 1e-8;
 #: tests/test_regression_eps.py)
@@ -45,17 +45,7 @@ def test_hand_checkable_sdp(name, options):
     form = tiny_form()
     raw = sdmpc.backends.get(name).setup(form, **options).solve_conic(form.h0)
     # SDPA stops at phase "pFEAS"/"dFEAS" on this tiny problem: its word is "inaccurate"
-    assert raw.outcome in ("solved", "inaccurate"), raw.solver_status
-    r = 1 / np.sqrt(2)
-    assert abs(form.c @ raw.y - (2 * np.sqrt(2) - r)) < 1e-7
-    np.testing.assert_allclose(raw.y, [np.sqrt(2), r, r], rtol=1e-4)
-    np.testing.assert_allclose(form.G.T @ raw.Z, form.c, atol=1e-6)
-    assert abs(form.c @ raw.y + form.h0 @ raw.Z) < 1e-6
-    Z1 = raw.Z[:4].reshape(2, 2, order="F")
-    np.testing.assert_allclose(Z1, [[1, -np.sqrt(2)], [-np.sqrt(2), 2]], atol=1e-4)
-    for Zb in (Z1, raw.Z[4:].reshape(3, 3, order="F")):
-        np.testing.assert_allclose(Zb, Zb.T, atol=1e-9)
-        assert np.linalg.eigvalsh(Zb)[0] > -1e-7
+    assert_hand_sdp_solution(form, raw, outcomes=("solved", "inaccurate"))
 
 
 def test_mosek_listed_only_when_licensed():
