@@ -61,7 +61,8 @@ DEFAULTS = {
     "tol_compl": 1e-7,       # relative complementarity <S, Z>
     "tol_infeas": 1e-9,      # ||G^T Z||_inf / -<h, Z> for a Farkas certificate (check_farkas: 1e-6)
     "step": 0.99,            # fraction of the step to the boundary of the cone
-    "dual_start": 0.1,       # cold start Z0 = dual_start * I (balances the initial residuals)
+    "dual_start": 1.0,       # cold start Z0 = dual_start * I (CSTR: 0.1 -> 32 iterations at x0,
+                             # 1 -> 29, 3 -> 25 but the far infeasible state then hits the cap)
     "warm_floor": 1e-8,      # warm start: eigenvalue floor of S relative to each block's largest
     "warm_floor_dual": 1e-6, # ... and of Z (measured on CSTR closed loops: 1e-8 / 1e-6 best)
     "stall": 3,              # iterations without progress before returning the best iterate
@@ -197,9 +198,9 @@ def _start(data, hi, warm):
     """Initial (y, S, Z, tau, kappa, warm used) in the internal order.
 
     Cold: the least-squares primal point y0 = argmin ||h + G y|| shifted into the cone (as
-    CVXOPT's conelp) and Z0 = dual_start * I; a unit Z0 leaves the initial dual residual
-    (||G^T I|| ~ 3e3 on the CSTR) far above the primal one, and as the embedding reduces all
-    residuals at one rate the dual one would then be the last to converge.
+    CVXOPT's conelp) and Z0 = dual_start * I. The embedding reduces all residuals at one rate,
+    so the dual one (||G^T Z0|| ~ 3e3 on the CSTR) converges last; the dual polish at the end
+    takes care of it, and the value of dual_start only trades iterations (see DEFAULTS).
     Warm: the previous (y, Z), eigenvalues floored (moved off the boundary of the cone).
     """
     n = data.c.size
