@@ -96,3 +96,11 @@ def test_cvxopt_failed_warm_attempt_is_resolved_cold(cstr, cstr_form, monkeypatc
     assert raw.outcome == "solved"
     sol = warm.solve(cstr.x0)
     assert sol.status == "optimal" and abs(sol.eps - CSTR_EPS) / CSTR_EPS < 1e-6
+
+
+def test_online_record_reports_certificate_time(cstr):
+    ctrl = sdmpc.OnlineMPC(cstr.problem, backend="clarabel")
+    ctrl(cstr.x0)
+    rec = ctrl.records[-1]
+    assert rec["status"] == "optimal"
+    assert 0.0 < rec["certificate_time"] < rec["wall_time"] <= rec["time"]
