@@ -4,7 +4,6 @@ import csv
 import numpy as np
 import pytest
 
-import sdmpc
 from sdmpc.campaign import CampaignSpec, RunContext, run_campaign, summarise
 from sdmpc.io import example_to_dict
 

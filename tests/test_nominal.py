@@ -4,7 +4,6 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-import sdmpc
 from sdmpc.baselines import NominalMPC
 from sdmpc.lqr import zoh_discretisation
 

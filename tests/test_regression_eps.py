@@ -11,7 +11,6 @@ margin 1e-9 on (13c), (13d) in the normalised coordinates, delta_max congruence 
 
 The tolerance of the assertions, 1e-4 relative, is the issue's; the backends agree far better.
 """
-import numpy as np
 import pytest
 
 import sdmpc

@@ -69,7 +69,6 @@ class ScsBackend(Backend):
         settings["max_iters"] = int(settings["max_iters"])
         T = svec_operator(form, "lower")
         A = sp.csc_matrix(-(T @ form.G))
-        b0 = T @ form.h0
         cone = {"s": [b.size for b in form.blocks]}
         return {"scs": scs, "settings": settings, "cone": cone, "c": form.c.copy(), "solver": None,
                 "T": T, "Tinv": svec_inverse(form, "lower"), "A": A}
