@@ -96,3 +96,11 @@ def test_dask_local_cluster_equals_serial(spec, context, tmp_path):
         for f in NUMERIC:
             a, b = float(r[f] or "nan"), float(dask[k][f] or "nan")
             assert (np.isnan(a) and np.isnan(b)) or abs(a - b) <= 1e-9 * max(1.0, abs(a)), (k, f, a, b)
+
+
+def test_missing_dask_is_reported_not_a_crash(spec, tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "distributed", None)     # import distributed -> ImportError
+    with pytest.raises(ValueError, match=r"pip install 'sdmpc\[dask\]'"):
+        run_campaign(spec, tmp_path / "nodask", workers=2)
