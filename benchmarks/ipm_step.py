@@ -169,7 +169,7 @@ def main(argv=None):
               f"{np.median(its) if its else float('nan'):6.0f} {str(ok):>11s} {med[k] / ref_cold:10.1f} "
               f"{med[k] / ref_warm:10.1f}")
     for k, v in results.items():
-        st = sorted({r[4] for r in v})
+        st = sorted({str(r[4]) for r in v})
         if st != ["optimal"]:
             print(f"  {k}: statuses {st} ({sum(r[4] != 'optimal' for r in v)} of {len(v)} not optimal)")
     e_ipm, e_cla = results["ipm cold"][0][3], results["clarabel"][0][3]

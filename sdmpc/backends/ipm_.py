@@ -458,8 +458,9 @@ def _iterate(data, hb, hi, y, Si, Zi, tau, kappa, scal, rp, rd, rg, mu, eyes, ey
         try:
             new = []
             for (lam, R, Ri), e, s, g in zip(scal, eyes, sl, groups):
-                L1 = np.linalg.cholesky(_sym(lam[:, :, None] * e + alpha * Sh[s].reshape(g.count, g.k, g.k)))
-                L2 = np.linalg.cholesky(_sym(lam[:, :, None] * e + alpha * Zh[s].reshape(g.count, g.k, g.k)))
+                # (Cholesky reads one triangle only: no symmetrisation needed)
+                L1 = np.linalg.cholesky(lam[:, :, None] * e + alpha * Sh[s].reshape(g.count, g.k, g.k))
+                L2 = np.linalg.cholesky(lam[:, :, None] * e + alpha * Zh[s].reshape(g.count, g.k, g.k))
                 lam2_, R2, Ri2 = _nt_factors(L1, L2)
                 new.append((lam2_, R @ R2, Ri2 @ Ri))
             break
