@@ -242,8 +242,6 @@ class _Stop(Exception):
 def _solve_hsd(data, h, warm):
     o = data.opts
     c, Gd, groups = data.c, data.G, data.groups
-    n = c.size
-    T = np.swapaxes
     hi = h[data.perm]                       # internal order
     hb = _split(data, hi)
     hscale = max(1.0, float(np.abs(hi).max()))
@@ -329,7 +327,6 @@ def _iterate(data, hb, hi, y, Si, Zi, tau, kappa, scal, rp, rd, rg, mu, eyes, ey
     n = c.size
     T = np.swapaxes
     lam_l = [s[0] for s in scal]
-    R_l = [s[1] for s in scal]
     Ri_l = [s[2] for s in scal]
     RiT_l = [T(Ri, -1, -2) for Ri in Ri_l]
     # ---------------------------------------------------------- Schur complement
