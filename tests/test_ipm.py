@@ -134,3 +134,26 @@ def test_offline_build(cstr):
     ref = sdmpc.OfflineMPC.build(cstr.problem, cstr.offline_states, backend="clarabel")
     tab = sdmpc.OfflineMPC.build(cstr.problem, cstr.offline_states, backend="ipm")
     np.testing.assert_allclose(tab.eps, ref.eps, rtol=REL)
+
+
+def test_closed_loop_on_unstable_example_matches_clarabel(pendulum):
+    """OnlineMPC with ipm (warm-started) on the open-loop unstable example: every step
+    certified, the same realised cost as with clarabel, and fewer iterations than cold."""
+    from sdmpc.mpc import OnlineMPC
+    from sdmpc.sim import RandomVertices, UniformSampling, simulate
+
+    p = pendulum.problem
+    runs = {}
+    for name, opts in (("clarabel", {}), ("ipm", {"warm_start": True}), ("ipm-cold", {})):
+        ctrl = OnlineMPC(p, backend=name.split("-")[0], **opts)
+        traj = simulate(p, ctrl, pendulum.x0, t_final=1.0, uncertainty=RandomVertices(),
+                        sampling=UniformSampling(pendulum.delta_min, p.delta_max), seed=1)
+        runs[name] = (traj, ctrl.records, ctrl.n_fallbacks)
+    traj, recs, fallbacks = runs["ipm"]
+    assert fallbacks == 0 and all(r["status"] == "optimal" for r in recs)
+    ref = runs["clarabel"][0]
+    assert abs(traj.cost - ref.cost) <= REL * ref.cost
+    warm_its = [r["iterations"] for r in recs[1:]]
+    cold_its = [r["iterations"] for r in runs["ipm-cold"][1][1:]]
+    assert len(warm_its) == len(cold_its) > 5
+    assert np.mean(warm_its) < np.mean(cold_its)
