@@ -157,3 +157,17 @@ def test_closed_loop_on_unstable_example_matches_clarabel(pendulum):
     cold_its = [r["iterations"] for r in runs["ipm-cold"][1][1:]]
     assert len(warm_its) == len(cold_its) > 5
     assert np.mean(warm_its) < np.mean(cold_its)
+
+
+def test_relaxed_form_is_warm_started_from_the_full_form(cstr_form):
+    """Once the state is small the relaxed form (no (13b)) is solved; its first solve starts
+    from the full form's last solution instead of cold."""
+    x = np.array([0.0005, 0.012])                     # ||x|| > 1e-2: the full form
+    small = np.array([0.0004, 0.009])                 # ||x|| < 1e-2: the relaxed form (seen: 8 vs 24 its)
+    warm = sdmpc.backends.get("ipm").setup(cstr_form, warm_start=True)
+    cold = sdmpc.backends.get("ipm").setup(cstr_form)
+    assert warm.solve(x).status == "optimal"
+    a, b = warm.solve(small), cold.solve(small)
+    assert a.relaxed and b.relaxed and a.status == b.status == "optimal"
+    assert abs(a.eps - b.eps) <= REL * b.eps
+    assert a.iterations < b.iterations

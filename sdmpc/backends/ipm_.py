@@ -150,6 +150,18 @@ class IpmBackend(Backend):
                      nu=int(sum(g.k * g.count for g in groups)), opts=opts, G_pinv=np.linalg.pinv(Gd))
 
     # ------------------------------------------------------------------ solve
+    def _run(self, data, form, h):
+        # With warm starts, the first solve of the relaxed form (no rows (13b), used once the
+        # state is small) starts from the full form's last solution: the same unknowns, and the
+        # dual restricted to the remaining blocks. Saves ~10 of its ~25 cold iterations on a
+        # closed loop (benchmarks/README.md).
+        if (self.warm_start and self._data_relaxed is not None and data is self._data_relaxed
+                and id(data) not in self._last):
+            full = self._last.get(id(self._data))
+            if full is not None and full[1] is not None:
+                self._last[id(data)] = (full[0], np.asarray(full[1])[self.form.relaxed_index])
+        return super()._run(data, form, h)
+
     def _solve(self, data, h, warm):
         t0 = time.perf_counter()
         raw = _solve_hsd(data, np.asarray(h, dtype=float), warm)
