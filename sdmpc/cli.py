@@ -474,7 +474,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "constraint.")
     _add_source(p)
     p.add_argument("--controllers", default="online,offline", help="online, offline, nominal (default online,offline)")
-    p.add_argument("--backends", default="clarabel", metavar="B1,B2", help="SDP backends (default clarabel)")
+    p.add_argument("--backends", default="clarabel+cvxopt", metavar="B1,B2",
+                   help="SDP backends (default clarabel+cvxopt: Clarabel, and CVXOPT where Clarabel gives no "
+                        "certified answer, as at some large-temperature CSTR states)")
     p.add_argument("--runs", type=int, default=20, help="runs (default 20)")
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
     p.add_argument("--initial-states", default="ellipsoid", metavar="ellipsoid|FILE",

@@ -59,6 +59,7 @@ class LMISolution:
     solve_time: float = float("nan")
     setup_time: float = float("nan")
     wall_time: float = float("nan")
+    certificate_time: float = float("nan")   # seconds spent in sdmpc's numpy certificate
     scale: float = float("nan")
     relaxed: bool = False
     farkas: FarkasEvidence | None = None
