@@ -185,10 +185,10 @@ def main(argv=None):
     print(f"\nclosed loop OnlineMPC(ipm, warm_start=True): iterations per step {loop_its}")
     print(f"  relaxed form (no 13b) from step {loop_relaxed.index(True) if any(loop_relaxed) else '-'}; "
           f"statuses {sorted(set(loop_status))}")
-    warm_after_first = [i for i, rel, prev in zip(loop_its[1:], loop_relaxed[1:], loop_relaxed[:-1]) if rel == prev]
-    print(f"  warm steps (excluding the first step and the switch to the relaxed form): median "
-          f"{np.median(warm_after_first):.0f}, max {max(warm_after_first)}; cold on the same states: "
-          f"median {np.median(cold_its):.0f}, max {max(cold_its)}")
+    warm = loop_its[1:]          # every step after the first is warm-started (the relaxed form's
+    # first solve from the full form's last solution)
+    print(f"  warm steps: median {np.median(warm):.1f}, max {max(warm)}, {sum(i <= 12 for i in warm)} of "
+          f"{len(warm)} <= 12; cold on the same states: median {np.median(cold_its):.0f}, max {max(cold_its)}")
     profile_cold(form, ex.x0)
 
 
