@@ -60,14 +60,20 @@ def test_agrees_with_clarabel_at_x0(ipm, cstr_form, cstr):
     assert abs(sol.eps - ref.eps) <= REL * ref.eps, (sol.eps, ref.eps)
 
 
-def test_unstable_example_agrees_with_clarabel(pendulum):
+@pytest.mark.parametrize("ref_name, tol", [
+    ("clarabel", REL),
+    # on random pendulum states ipm and cvxopt agreed to ~1e-9 while clarabel's eps was up to
+    # 1.3e-5 above both (2026-12-14 sweep of 30 states): the tighter check is against cvxopt
+    ("cvxopt", 1e-7),
+])
+def test_unstable_example_agrees(pendulum, ref_name, tol):
     form = sdmpc.formulate(pendulum.problem)
-    ref = sdmpc.backends.get("clarabel").setup(form).solve(pendulum.x0)
+    ref = sdmpc.backends.get(ref_name).setup(form).solve(pendulum.x0)
     sol = sdmpc.backends.get("ipm").setup(form).solve(pendulum.x0)
     assert ref.status == "optimal", ref.notes
     assert sol.status == "optimal", (sol.summary(), sol.notes)
     assert sol.max_violation <= 1e-7
-    assert abs(sol.eps - ref.eps) <= REL * ref.eps, (sol.eps, ref.eps)
+    assert abs(sol.eps - ref.eps) <= tol * ref.eps, (sol.eps, ref.eps)
 
 
 def test_tiny_state_is_certified_and_scales_exactly(ipm):
