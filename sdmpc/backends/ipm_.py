@@ -60,10 +60,13 @@ DEFAULTS = {
     "tol_dual": 1e-5,        # dual residual ||G^T Z - c||_inf, relative, before the dual polish
     "tol_gap": 1e-8,         # relative duality gap |c^T y + <h, Z>|
     "tol_compl": 1e-7,       # relative complementarity <S, Z>
-    "tol_infeas": 1e-9,      # ||G^T Z||_inf / -<h, Z> for a Farkas certificate (check_farkas: 1e-6)
+    "tol_infeas": 1e-8,      # ||G^T Z||_inf / -<h, Z> for a Farkas certificate (check_farkas
+                             # needs ||.||_2 <= 1e-6; 1e-9 was out of reach on some start points)
     "step": 0.99,            # fraction of the step to the boundary of the cone
-    "dual_start": 1.0,       # cold start Z0 = dual_start * I (CSTR: 0.1 -> 32 iterations at x0,
-                             # 1 -> 29, 3 -> 25 but the far infeasible state then hits the cap)
+    "dual_start": 100.0,     # cold start Z0 = dual_start * I; the CSTR's optimal dual is ~1e5
+                             # (x0: 0.1 -> 32 iterations, 1 -> 29, 10 -> 24, 100 -> 21, 1e3 -> 23,
+                             # 3e3: the far infeasible state no longer detected); pendulum and
+                             # spring-mass iteration counts were insensitive to it
     "warm_floor": 1e-8,      # warm start: eigenvalue floor of S relative to each block's largest
     "warm_floor_dual": 1e-6, # ... and of Z (measured on CSTR closed loops: 1e-8 / 1e-6 best)
     "stall": 3,              # iterations without progress before returning the best iterate
