@@ -30,9 +30,9 @@ matrix. This module solves it with
 * a **warm start** from the previous step's (y, Z) (``warm_start=True``): the previous optimum
   is on the boundary of the cone, so S = h + G y and Z are moved to the interior (eigenvalues
   floored at ``warm_floor`` / ``warm_floor_dual`` relative to each block's largest) and the
-  embedding restarts there with tau = 1, kappa = <S, Z>/nu. On a CSTR closed loop this halves
-  the iterations (median 12.5 against 25 cold; benchmarks/README.md); the relaxed form's
-  first solve starts from the full form's last solution. A re-centring that raises
+  embedding restarts there with tau = 1, kappa = <S, Z>/nu. On a CSTR closed loop this saves
+  ~30 % of the iterations (median 12.5 against 18 cold; benchmarks/README.md); the relaxed
+  form's first solve starts from the full form's last solution. A re-centring that raises
   every eigen-pair's product to a common mu0 was tried and took more iterations.
 
 Near the optimum the Schur complement's condition number passes 1/eps_machine and progress
