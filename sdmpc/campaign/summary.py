@@ -42,7 +42,7 @@ class CampaignSummary:
             out.append(
                 f"{g['controller']:>8} {g['backend']:>9}: {g['runs']} runs, {g['errors']} errors, "
                 f"{ratio} median {g['ratio_median']:.3g} max {g['ratio_max']:.3g}, "
-                f"max constraint {g['max_constraint']:.4g}, converged {g['converged']}/{g['ok']}, "
+                f"max constraint {g['max_constraint']:.7f}, converged {g['converged']}/{g['ok']}, "
                 f"fallbacks {g['fallbacks']}, step time median {1e3 * g['step_time_median']:.2f} ms")
         if self.guarantee_violations:
             out.append(f"!!! {self.guarantee_violations} on-line runs with J > gamma(t0): the guarantee FAILED")
