@@ -84,6 +84,22 @@ def _uncertainty(text: str | None):
     raise UsageError(f"--uncertainty must be random, vertex:L or weights:A1,A2,..., got {text!r}")
 
 
+def _backend_options(items) -> dict:
+    """``["scs.max_iters=5000", "clarabel.verbose=true"]`` -> {"scs": {"max_iters": 5000}, ...}."""
+    out = {}
+    for item in items or ():
+        key, sep, raw = item.partition("=")
+        name, dot, opt = key.partition(".")
+        if not (sep and dot and name and opt):
+            raise UsageError(f"--option must look like BACKEND.NAME=VALUE, got {item!r}")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw                      # a bare string, e.g. kktsolver=ldl
+        out.setdefault(name.lower(), {})[opt] = value
+    return out
+
+
 def _fmt(value, spec):
     if value is None:
         return "-"
@@ -143,7 +159,8 @@ def _cmd_compare(args) -> int:
                 bar.advance(task)
             progress.started = True
         progress.started = False
-        result = compare_backends(ex.problem, x, names, repeat=args.repeat, progress=progress)
+        result = compare_backends(ex.problem, x, names, repeat=args.repeat, progress=progress,
+                                  options=_backend_options(args.option), time_budget=args.time_budget)
         bar.advance(task)
     out = {"example": ex.name, "problem": ex.problem.fingerprint(), **result.to_dict()}
 
@@ -159,6 +176,7 @@ def _cmd_compare(args) -> int:
         ("solve ms (med)", lambda r: _fmt(None if r["solve_time"] is None else 1e3 * r["solve_time"], ".1f"), "right"),
         ("solve ms (min)", lambda r: _fmt(None if r["solve_time_min"] is None else 1e3 * r["solve_time_min"], ".1f"), "right"),
         ("iter", lambda r: _fmt(r["iterations"], "d"), "right"),
+        ("solves", lambda r: _fmt(r["repeats"], "d"), "right"),
     ]
     title = (f"Theorem 1 on {ex.name} at x = {np.array2string(np.asarray(x), precision=4)} "
              f"(repeat {args.repeat}); best certified eps = {_fmt(result.best_eps, '.8g')}")
@@ -417,6 +435,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeat", type=int, default=3, metavar="N",
                    help="solves per backend; times are median and min over them (default 3)")
     p.add_argument("--json", metavar="OUT", help="also write the results as JSON")
+    p.add_argument("--option", action="append", metavar="BACKEND.NAME=VALUE",
+                   help="a solver option, e.g. scs.max_iters=100000 or cvxopt.kktsolver=qr (repeatable); "
+                        "compare's own default: scs.max_iters=20000")
+    p.add_argument("--time-budget", type=float, default=10.0, metavar="S",
+                   help="stop repeating a backend once it has spent S seconds (default 10)")
     p.add_argument("--closed-loop", action="store_true",
                    help="also simulate each backend's controller under the same sampling and uncertainty")
     p.add_argument("--controllers", default="online", metavar="C1,C2",

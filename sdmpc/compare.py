@@ -22,8 +22,12 @@ __all__ = ["compare_backends", "BackendComparison", "ROW_FIELDS", "compare_close
 
 #: columns of a comparison row (and of the JSON "backends" list)
 ROW_FIELDS = ("backend", "status", "eps", "rel_dev", "max_violation", "scaled_violation", "gap",
-              "setup_time", "solve_time", "solve_time_min", "wall_time", "iterations",
+              "setup_time", "solve_time", "solve_time_min", "wall_time", "iterations", "repeats",
               "solver_status", "reason")
+
+#: per-backend options a comparison uses unless the caller sets them: SCS's own default cap
+#: (100 000 iterations) costs ~27 s per CSTR solve and still ends uncertified
+COMPARE_DEFAULTS = {"scs": {"max_iters": 20_000}}
 
 
 @dataclass
@@ -52,14 +56,17 @@ def _row(name, **kw):
 
 
 def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, options=None,
-                     progress=None, form=None) -> BackendComparison:
+                     progress=None, form=None, time_budget: float = 10.0) -> BackendComparison:
     """Solve Theorem 1 at ``x`` with each backend ``repeat`` times and tabulate the results.
 
     Parameters
     ----------
     backends : list of names, default every backend sdmpc knows (unavailable ones get a row
         with the reason).
-    options : {backend name: {option: value}} passed to each backend's ``setup``.
+    options : {backend name: {option: value}} passed to each backend's ``setup`` (on top of
+        :data:`COMPARE_DEFAULTS`).
+    time_budget : seconds per backend: after the first solve, repeats stop once a backend has
+        spent this long (the row's ``repeats`` says how many solves its times are over).
     progress : optional callable ``progress(name)`` called before each backend runs.
     form : an already built ConicForm of ``problem`` (else built here, once).
     """
@@ -68,7 +75,8 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
     if not isinstance(repeat, int) or repeat < 1:
         raise ValueError(f"repeat must be a positive integer, got {repeat!r}")
     names = list(_backends.names()) if backends is None else list(backends)
-    options = dict(options or {})
+    options = {name: {**COMPARE_DEFAULTS.get(name, {}), **opts}
+               for name, opts in {**{k: {} for k in COMPARE_DEFAULTS}, **dict(options or {})}.items()}
     t0 = time.perf_counter()
     form = formulate(problem) if form is None else form
     formulate_time = time.perf_counter() - t0
@@ -82,7 +90,10 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
             continue
         try:
             solver = _backends.get(name).setup(form, **options.get(name, {}))
-            sols = [solver.solve(x) for _ in range(repeat)]
+            sols, spent = [], 0.0
+            while len(sols) < repeat and (not sols or spent < time_budget):
+                sols.append(solver.solve(x))
+                spent += sols[-1].wall_time
         except Exception as exc:  # a crashing backend is a row, not the end of the run
             rows.append(_row(name, status="error", reason=f"{type(exc).__name__}: {exc}"))
             continue
@@ -93,7 +104,7 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
             max_violation=float(sol.max_violation), scaled_violation=float(sol.scaled_violation),
             gap=sol.gap, setup_time=solver.setup_time, solve_time=statistics.median(times),
             solve_time_min=min(times), wall_time=statistics.median(s.wall_time for s in sols),
-            iterations=sol.iterations, solver_status=sol.solver_status,
+            iterations=sol.iterations, repeats=len(sols), solver_status=sol.solver_status,
             reason="; ".join(sol.notes) or None,
         ))
     # the best certified eps: the smallest eps among certified-feasible points (each is a

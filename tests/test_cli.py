@@ -76,3 +76,13 @@ def test_simulate_offline_build_and_run(tmp_path, capsys):
 def test_simulate_bad_input(argv, msg, capsys):
     assert main(argv + ["--t-final", "0.2"]) == 2
     assert msg in capsys.readouterr().err
+
+
+def test_compare_passes_solver_options_and_reports_repeats(tmp_path):
+    out = tmp_path / "o.json"
+    assert main(["compare", "--backends", "scs,clarabel", "--option", "scs.max_iters=50", "--repeat", "2",
+                 "--json", str(out)]) == 0
+    rows = {r["backend"]: r for r in json.loads(out.read_text())["backends"]}
+    assert rows["scs"]["iterations"] == 50 and rows["scs"]["status"] != "optimal"
+    assert rows["clarabel"]["repeats"] == 2
+    assert main(["compare", "--option", "scs-max_iters"]) == 2

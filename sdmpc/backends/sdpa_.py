@@ -35,6 +35,8 @@ installed in this environment is itself the GMP build, it is used in process.
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import os
 import pickle
 import subprocess
@@ -82,9 +84,36 @@ _OUTCOME = {
 }
 
 
+@contextlib.contextmanager
+def _silenced_c_output():
+    """Point file descriptors 1 and 2 at /dev/null while SDPA runs.
+
+    SDPA's C++ core prints diagnostics ("cholesky miss condition :: not positive definite ...",
+    "Strange behavior : primal < dual") straight to the process's stdout/stderr, through C
+    stdio, so Python-level redirection cannot catch them and they break up sdmpc's tables.
+    sdmpc judges the result by its own certificate, so the text carries nothing we need. C
+    stdio buffers are flushed before the descriptors are restored, or the text would appear later.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    libc = ctypes.CDLL(None)
+    saved = [os.dup(1), os.dup(2)]
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 1)
+        os.dup2(null, 2)
+        yield
+    finally:
+        libc.fflush(None)
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, null):
+            os.close(fd)
+
+
 def _solve_sdpap(sdpap, A, b, c, f, sizes, opts):
     """One SDPAP call; returns (y, Z, phase, iterations, sdpa time)."""
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _silenced_c_output():
         # SDPAP's own a-posteriori error estimate warns on tiny blocks (scipy eigs, k >= N - 1);
         # our certificate recomputes everything anyway
         warnings.filterwarnings("ignore", category=RuntimeWarning, module="sdpap")
