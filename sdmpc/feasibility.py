@@ -21,7 +21,7 @@ import numpy as np
 from . import backends as _backends
 from .formulation import DEFAULT_MARGIN, formulate
 from .formulation.feasibility import stabilisation_form
-from .problem import Problem
+from .problem import Problem, as_state
 from .solution import LMISolution, make_solution
 
 __all__ = ["FeasibilityVerdict", "certified_feasibility", "bisect_feasible", "max_sampling_interval",
@@ -70,9 +70,7 @@ def certified_feasibility(problem: Problem, x0=None, backends=("clarabel", "cvxo
     if not isinstance(problem, Problem):
         raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
     if x0 is not None:
-        x0 = np.asarray(x0, dtype=float).ravel()
-        if x0.shape != (problem.n,) or not np.all(np.isfinite(x0)):
-            raise ValueError(f"x0 must be a finite vector of length {problem.n}, got {x0!r}")
+        x0 = as_state(x0, problem.n, "x0")
     names = [backends] if isinstance(backends, str) else list(backends)
     if not names:
         raise ValueError("backends must name at least one backend")

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Problem", "MixedConstraintWarning"]
+__all__ = ["Problem", "MixedConstraintWarning", "as_state"]
 
 
 class MixedConstraintWarning(UserWarning):
@@ -74,6 +74,23 @@ def _as_bounds(value, name: str, size: int) -> np.ndarray:
     if np.any(arr <= 0):
         raise ValueError(f"{name} must be positive (inf for no bound); got {arr.tolist()}")
     return arr
+
+
+def as_state(value, n: int, name: str = "x") -> np.ndarray:
+    """``value`` as a finite state vector of length n (shapes (n,), (n, 1), (1, n) accepted).
+
+    The one check every entry point (solvers, controllers, simulator, files) applies to a state.
+    """
+    try:
+        x = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a real vector of length {n}, got {value!r}") from exc
+    if x.shape not in ((n,), (n, 1), (1, n)):
+        raise ValueError(f"{name} must be a vector of length {n}, got shape {x.shape}")
+    x = x.ravel()
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} contains NaN or inf: {x.tolist()}")
+    return x
 
 
 @dataclass(frozen=True, eq=False)

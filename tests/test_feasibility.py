@@ -42,5 +42,5 @@ def test_bisect_over_another_parameter(unstable_single_vertex):
 def test_bad_arguments(unstable_single_vertex):
     with pytest.raises(ValueError, match="need finite lo < hi"):
         sdmpc.bisect_feasible(lambda v: unstable_single_vertex, 1.0, 0.5)
-    with pytest.raises(ValueError, match="x0 must be a finite vector of length 2"):
+    with pytest.raises(ValueError, match="x0 must be a vector of length 2"):
         certified_feasibility(unstable_single_vertex, x0=[1.0])

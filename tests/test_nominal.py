@@ -69,5 +69,5 @@ def test_bad_arguments(pendulum, kw, match):
 
 
 def test_bad_state(pendulum):
-    with pytest.raises(ValueError, match="x must be a finite vector of length 2"):
+    with pytest.raises(ValueError, match="x contains NaN or inf"):
         NominalMPC(pendulum.problem)([1.0, np.nan])

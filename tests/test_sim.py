@@ -221,8 +221,10 @@ def test_bad_schedules_raise(cstr):
         simulate(p, ctrl, cstr.x0, 1.0, sampling=0.1)
     with pytest.raises(ValueError, match="t_final must be a finite positive number"):
         simulate(p, ctrl, cstr.x0, -1.0)
-    with pytest.raises(ValueError, match="x0 must be a finite vector of length 2"):
+    with pytest.raises(ValueError, match="x0 contains NaN or inf"):
         simulate(p, ctrl, [1.0, np.nan], 1.0)
+    with pytest.raises(ValueError, match="x0 must be a vector of length 2"):
+        simulate(p, ctrl, [1.0, 0.0, 0.0], 1.0)
     with pytest.raises(ValueError, match="controller must return a finite input of length 2"):
         simulate(p, lambda x: np.zeros(3), cstr.x0, 0.2)
 

@@ -20,6 +20,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..formulation.conic import ConicForm
+from ..problem import as_state
 from ..solution import LMISolution, RawResult, make_solution
 
 __all__ = ["Backend", "BackendUnavailable", "DEFAULT_RELAX_ROWS_ABOVE"]
@@ -89,16 +90,7 @@ class Backend:
 
     # ------------------------------------------------------------ solving
     def _check_state(self, x) -> np.ndarray:
-        n = self.form.n
-        try:
-            x = np.asarray(x, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"x must be a real vector of length {n}, got {x!r}") from exc
-        if x.shape not in ((n,), (n, 1), (1, n)):
-            raise ValueError(f"x must be a vector of length {n}, got shape {x.shape}")
-        x = x.ravel()
-        if not np.all(np.isfinite(x)):
-            raise ValueError(f"x contains NaN or inf: {x.tolist()}")
+        x = as_state(x, self.form.n)
         if not np.any(x):
             raise ValueError("x must be non-zero: at x = 0 the infimum eps = 0 is not attained "
                              "(any stabilising gain will do, and u = K x = 0)")

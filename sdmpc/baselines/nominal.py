@@ -28,7 +28,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..lqr import zoh_discretisation
-from ..problem import Problem
+from ..problem import Problem, as_state
 
 __all__ = ["NominalMPC", "QP_SOLVER_PREFERENCE"]
 
@@ -184,9 +184,7 @@ class NominalMPC:
     def __call__(self, x) -> np.ndarray:
         import qpsolvers
 
-        x = np.asarray(x, dtype=float).ravel()
-        if x.shape != (self.problem.n,) or not np.all(np.isfinite(x)):
-            raise ValueError(f"x must be a finite vector of length {self.problem.n}, got {x!r}")
+        x = as_state(x, self.problem.n)
         m, r = self.problem.m, self.G.shape[0]
         t0 = time.perf_counter()
         q = self.F @ x

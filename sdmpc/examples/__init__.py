@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..problem import Problem
+from ..problem import Problem, as_state
 
 __all__ = ["Example", "cstr", "spring_mass", "inverted_pendulum", "EXAMPLES", "get"]
 
@@ -30,10 +30,7 @@ class Example:
     def __post_init__(self):
         n = self.problem.n
         if self.x0 is not None:
-            x0 = np.asarray(self.x0, dtype=float).ravel()
-            if x0.shape != (n,) or not np.all(np.isfinite(x0)):
-                raise ValueError(f"x0 must be a finite vector of length {n}, got {self.x0!r}")
-            object.__setattr__(self, "x0", x0)
+            object.__setattr__(self, "x0", as_state(self.x0, n, "x0"))
         if self.offline_states is not None:
             X = np.asarray(self.offline_states, dtype=float)
             if X.ndim != 2 or X.shape[1] != n or not np.all(np.isfinite(X)):

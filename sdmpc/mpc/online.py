@@ -31,7 +31,7 @@ import numpy as np
 from .. import backends as _backends
 from ..backends.base import Backend
 from ..formulation import formulate
-from ..problem import Problem
+from ..problem import Problem, as_state
 
 __all__ = ["OnlineMPC", "InfeasibleStartError", "FirstSolveError", "ELLIPSOID_TOL"]
 
@@ -125,23 +125,10 @@ class OnlineMPC:
     def n_fallbacks(self) -> int:
         return sum(1 for r in self.records if r.get("fallback"))
 
-    def _check_x(self, x) -> np.ndarray:
-        n = self.problem.n
-        try:
-            arr = np.asarray(x, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"x must be a real vector of length {n}, got {x!r}") from exc
-        if arr.shape not in ((n,), (n, 1), (1, n)):
-            raise ValueError(f"x must be a vector of length {n}, got shape {arr.shape}")
-        arr = arr.ravel()
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"x contains NaN or inf: {arr.tolist()}")
-        return arr
-
     def __call__(self, x) -> np.ndarray:
         """u = K(t_k) x for the measured state x = x(t_k)."""
         t0 = time.perf_counter()
-        x = self._check_x(x)
+        x = as_state(x, self.problem.n)
         k = len(self.records)
         rec = {"k": k, "x": x.copy(), "eps": float("nan"), "status": None, "certified": False,
                "max_violation": float("nan"), "scaled_violation": float("nan"), "gap": None,

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..problem import Problem
+from ..problem import Problem, as_state
 from .integrator import DEFAULT_DENSE_POINTS, PlantIntegrator
 from .sampling import ConstantSampling, SamplingSchedule, SequenceSampling
 from .uncertainty import RandomVertices, Uncertainty, check_weights
@@ -110,16 +110,6 @@ class Simulator:
         self.dense_points = self.integrator.dense_points
 
     # ------------------------------------------------------------------ checks
-    def _check_x0(self, x0) -> np.ndarray:
-        n = self.problem.n
-        try:
-            x = np.array(x0, dtype=float).ravel()
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"x0 must be a real vector of length {n}, got {x0!r}") from exc
-        if x.shape != (n,) or not np.all(np.isfinite(x)):
-            raise ValueError(f"x0 must be a finite vector of length {n}, got {x0!r}")
-        return x
-
     def _input(self, controller, x, k, t):
         # the controller's own exceptions (e.g. an infeasible first state) propagate unchanged
         out = controller(x.copy())
@@ -141,7 +131,7 @@ class Simulator:
         p = self.problem
         if not callable(controller):
             raise ValueError(f"controller must be callable x -> u, got {type(controller).__name__}")
-        x = self._check_x0(x0)
+        x = as_state(x0, p.n, "x0").copy()
         try:
             t_final = float(t_final)
         except (TypeError, ValueError) as exc:
