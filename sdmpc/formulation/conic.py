@@ -179,34 +179,41 @@ class ConicForm:
         return out
 
 
-def _extract(problem: Problem, margin: float, scale_delta: bool, nesting: bool,
-             constraint_rows: bool) -> ConicForm:
-    sym = build_lmis(problem, margin=margin, scale_delta=scale_delta, nesting=nesting,
-                     constraint_rows=constraint_rows)
+def conic_from_blocks(problem: Problem, parts, y: ca.SX, theta: ca.SX, c: np.ndarray, *,
+                      var_slices: dict, theta_slices: dict, margin: float, scale_delta: bool,
+                      nesting: bool) -> ConicForm:
+    """Vectorise symbolic PSD blocks ``parts`` = [(name, kind, S)] and extract their affine
+    coefficients in (y, theta) with CasADi Jacobians: the one place a ConicForm is made."""
     vecs, blocks, offset = [], [], 0
-    for name, kind, S in sym.blocks:
+    for name, kind, S in parts:
         k = S.shape[0]
         vecs.append(ca.vec(S))
         blocks.append(Block(name=name, kind=kind, size=k, offset=offset))
         offset += k * k
     g = ca.vertcat(*vecs)
     # the blocks are affine in (y, theta): the Jacobians are constant, checked here
-    Jy = ca.jacobian(g, sym.y)
-    Jt = ca.jacobian(g, sym.theta)
-    if ca.depends_on(Jy, ca.vertcat(sym.y, sym.theta)) or ca.depends_on(Jt, ca.vertcat(sym.y, sym.theta)):
+    Jy = ca.jacobian(g, y)
+    Jt = ca.jacobian(g, theta)
+    if ca.depends_on(Jy, ca.vertcat(y, theta)) or ca.depends_on(Jt, ca.vertcat(y, theta)):
         raise RuntimeError("internal error: LMI blocks are not affine in (y, theta)")
-    f = ca.Function("conic", [sym.y, sym.theta], [g, Jy, Jt])
-    zy = np.zeros(sym.y.shape[0])
-    zt = np.zeros(sym.theta.shape[0])
-    g0, Gd, Hd = f(zy, zt)
-    c = np.zeros(sym.y.shape[0])
-    c[sym.var_slices["eps"]] = 1.0
-    form = ConicForm(
-        problem=problem, c=c, G=_to_csc(Gd), h0=np.array(g0.full()).ravel(), H=_to_csc(Hd),
-        blocks=tuple(blocks), var_slices=sym.var_slices, theta_slices=sym.theta_slices,
+    f = ca.Function("conic", [y, theta], [g, Jy, Jt])
+    g0, Gd, Hd = f(np.zeros(y.shape[0]), np.zeros(theta.shape[0]))
+    return ConicForm(
+        problem=problem, c=np.asarray(c, dtype=float), G=_to_csc(Gd), h0=np.array(g0.full()).ravel(),
+        H=_to_csc(Hd), blocks=tuple(blocks), var_slices=var_slices, theta_slices=theta_slices,
         margin=margin, scale_delta=scale_delta, nesting=nesting,
     )
-    return form
+
+
+def _extract(problem: Problem, margin: float, scale_delta: bool, nesting: bool,
+             constraint_rows: bool) -> ConicForm:
+    sym = build_lmis(problem, margin=margin, scale_delta=scale_delta, nesting=nesting,
+                     constraint_rows=constraint_rows)
+    c = np.zeros(sym.y.shape[0])
+    c[sym.var_slices["eps"]] = 1.0
+    return conic_from_blocks(problem, sym.blocks, sym.y, sym.theta, c, var_slices=sym.var_slices,
+                             theta_slices=sym.theta_slices, margin=margin, scale_delta=scale_delta,
+                             nesting=nesting)
 
 
 def formulate(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta: bool = True,

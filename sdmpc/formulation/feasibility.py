@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ..problem import Problem
-from .conic import Block, ConicForm, _to_csc
+from .conic import ConicForm, conic_from_blocks
 from .lmi import _sym_matrix, build_lmis
 
 __all__ = ["stabilisation_form"]
@@ -63,21 +63,7 @@ def stabilisation_form(problem: Problem, *, margin: float = 0.0, scale_delta: bo
         parts.append((name, kind, S))
     M = _sym_matrix(sym.y[sym.var_slices["M"]], n)
     parts.append(("M>=I", "norm", M - ca.DM.eye(n)))
-    vecs, blocks, offset = [], [], 0
-    for name, kind, S in parts:
-        k = S.shape[0]
-        vecs.append(ca.vec(S))
-        blocks.append(Block(name=name, kind=kind, size=k, offset=offset))
-        offset += k * k
-    g = ca.vertcat(*vecs)
-    Jy = ca.jacobian(g, sym.y)
-    if ca.depends_on(Jy, sym.y):
-        raise RuntimeError("internal error: LMI blocks are not affine in y")
-    f = ca.Function("stab", [sym.y], [g, Jy])
-    g0, Gd = f(np.zeros(sym.y.shape[0]))
-    stack = int(offset)
-    return ConicForm(
-        problem=problem, c=np.zeros(sym.y.shape[0]), G=_to_csc(Gd), h0=np.array(g0.full()).ravel(),
-        H=_to_csc(ca.DM(stack, 0)), blocks=tuple(blocks), var_slices=sym.var_slices, theta_slices={},
-        margin=margin, scale_delta=scale_delta, nesting=False,
-    )
+    # no parameters: the right-hand side is the constant h0
+    return conic_from_blocks(problem, parts, sym.y, ca.SX(0, 1), np.zeros(sym.y.shape[0]),
+                             var_slices=sym.var_slices, theta_slices={}, margin=margin,
+                             scale_delta=scale_delta, nesting=False)
