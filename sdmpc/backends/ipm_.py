@@ -4,41 +4,43 @@ The problem is the ConicForm as it stands, ``min c^T y  s.t.  S = h + G y >= 0``
 PSD), with the dual ``max -<h, Z>  s.t.  G^T vec(Z) = c, Z >= 0``. On the CSTR it has 16
 unknowns and 11 blocks of sizes 3, 10 and 12: general-purpose solvers spend most of their
 time on interfaces and sparse KKT machinery, while the Schur complement here is a 16 x 16
-matrix. This module solves it with
+matrix. The whole solve (start point, iterations, stopping) is one numba-compiled call
+(:func:`_hsd`); Python only prepares the data once per form and turns the result into a
+RawResult. The method:
 
 * the **homogeneous self-dual embedding** (as CVXOPT's ``conelp``; variables y, S, Z, tau,
   kappa): any interior start works, and an infeasible problem ends with ``kappa/tau`` large and
   a Farkas certificate ``Z`` (``G^T Z ~ 0``, ``<h, Z> < 0``) that
   :func:`sdmpc.formulation.check_farkas` verifies;
-* the **Nesterov-Todd scaling** per block, computed as in CVXOPT from the Cholesky factors
-  ``S = Ls Ls^T``, ``Z = Lz Lz^T`` and the SVD ``Lz^T Ls = U diag(lam) V^T``: ``R = Ls V lam^-1/2``
-  satisfies ``R^-1 S R^-T = R^T Z R = diag(lam)``, and ``R^-1 = lam^-1/2 U^T Lz^T`` needs no
-  inverse. The scaling is updated multiplicatively in the scaled space (the small eigenvalues
-  of S and Z stay accurate), S and Z additively (the residuals fall by the factor the Newton
-  step aims for), as CVXOPT does;
-* the **Schur complement** ``M_ij = <P_i, P_j>`` with ``P_i = R^-1 F_i R^-T`` (F_i the block
-  columns of G), built per group of equal block sizes from a dense array of the F_i
-  precomputed once (``_prepare``): two batched matmuls per group and one (n x N)(N x n)
-  product per iteration (N = sum of k^2), factored once per iteration by Cholesky;
+* the **Nesterov-Todd scaling** per block, as in CVXOPT from the Cholesky factors
+  ``S = Ls Ls^T``, ``Z = Lz Lz^T`` and the SVD ``Lz^T Ls = U diag(lam) V^T``:
+  ``R^-1 = lam^-1/2 U^T Lz^T`` gives ``R^-1 S R^-T = R^T Z R = diag(lam)``. The SVD is an
+  eigen-decomposition of ``(Lz^T Ls)^T (Lz^T Ls)`` (Householder + implicit QL) refined by
+  one-sided Jacobi sweeps to full accuracy (:func:`_nt`). The scaling is updated
+  multiplicatively in the scaled space (the small eigenvalues of S and Z stay accurate), S and
+  Z additively (the residuals fall by the factor the Newton step aims for);
+* the **Schur complement** ``M_ij = <P_i, P_j>``, ``P_i = R^-1 F_i R^-T`` (F_i the block
+  columns of G): ``R^-1 F_i`` from the sparse F_i, then one BLAS product per block for all its
+  unknowns, and ``M = B B^T`` (B = [vec P_i]) by BLAS; Cholesky after Jacobi scaling;
 * **Mehrotra's predictor-corrector** (sigma = (1 - alpha_affine)^3, second-order correction in
   the scaled space; when the correction blocks the step, the plain centred direction is tried);
-  step lengths by bisection on batched Cholesky tests (LAPACK's eigenvalue solvers cost
-  ~30 us per 12 x 12 matrix on the development machine, its Cholesky ~1.5 us);
+  exact step lengths: a Cholesky test of ``I + a lam^-1/2 dX lam^-1/2`` per block, and for the
+  blocks that fail it the smallest eigenvalue (tridiagonalisation + Sturm bisection);
 * the primal step taken from the linearised equation ``dS = G dy + h dtau + r`` itself (the
   primal residual then falls exactly as the Newton step intends), and at the end a
   least-norm **dual polish** onto ``G^T Z = c`` (the dual residual is the last to converge);
-* a **warm start** from the previous step's (y, Z) (``warm_start=True``): the previous optimum
-  is on the boundary of the cone, so S = h + G y and Z are moved to the interior (eigenvalues
-  floored at ``warm_floor`` / ``warm_floor_dual`` relative to each block's largest) and the
-  embedding restarts there with tau = 1, kappa = <S, Z>/nu. On a CSTR closed loop this saves
-  ~30 % of the iterations (median 12.5 against 18 cold; benchmarks/README.md); the relaxed
-  form's first solve starts from the full form's last solution. A re-centring that raises
-  every eigen-pair's product to a common mu0 was tried and took more iterations.
+* a **warm start** (``warm_start=True``) from a well-centred iterate of the previous solve
+  (the first one with relative gap and primal residual below ``warm_gap``), not from its
+  optimum on the boundary of the cone: S = h + G y and Z are moved to the interior
+  (eigenvalues floored at ``warm_floor`` / ``warm_floor_dual`` relative to each block's
+  largest) and the embedding restarts there with tau = 1, kappa = <S, Z>/nu; the relaxed
+  form's first solve starts from the full form's last point. Numbers: benchmarks/README.md.
 
 Near the optimum the Schur complement's condition number passes 1/eps_machine and progress
 stops at relative accuracies of about 1e-9 on the CSTR; the method then returns its best
-iterate (solver status "stalled", outcome "inaccurate"), and sdmpc's certificate decides as for
-every backend: the status is never taken from this module's word.
+iterate (solver status "stalled" or the Schur complement's failure, outcome "inaccurate"), and
+sdmpc's certificate decides as for every backend: the status is never taken from this
+module's word.
 """
 from __future__ import annotations
 
@@ -46,7 +48,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
+import scipy.sparse as sp
+from numba import njit
 
 from ..solution import RawResult
 from .base import Backend
@@ -69,51 +72,43 @@ DEFAULTS = {
                              # spring-mass iteration counts were insensitive to it
     "warm_floor": 1e-8,      # warm start: eigenvalue floor of S relative to each block's largest
     "warm_floor_dual": 1e-6, # ... and of Z (measured on CSTR closed loops: 1e-8 / 1e-6 best)
+    "warm_gap": 1e-3,        # warm start: the next solve starts from this solve's first iterate
+                             # with a relative gap below warm_gap (well centred), not its optimum
     "stall": 3,              # iterations without progress before returning the best iterate
     "verbose": False,
 }
 
-
-@dataclass
-class _Group:
-    """The blocks of one size k: F (count, n, k, k) and their stack positions (count, k*k)."""
-
-    k: int
-    count: int
-    F: np.ndarray
-    pos: np.ndarray
-    Fk: np.ndarray = None     # the same F_i as (count, k, n k): [a, i k + b] = F_i[a, b]
-
-    def __post_init__(self):
-        if self.Fk is None:
-            c, n, k, _ = self.F.shape
-            self.Fk = np.ascontiguousarray(self.F.transpose(0, 2, 1, 3).reshape(c, k, n * k))
-
-    @property
-    def size(self) -> int:
-        return self.count * self.k * self.k
+_FLOAT_OPTIONS = ("tol_feas", "tol_dual", "tol_gap", "tol_compl", "tol_infeas", "step",
+                  "dual_start", "warm_floor", "warm_floor_dual", "warm_gap")
 
 
 @dataclass
 class _Data:
-    groups: list
-    G: np.ndarray            # dense G, rows in group order (N, n)
-    perm: np.ndarray         # stack index of every internal (group-order) entry
+    """Everything the compiled solve needs, built once per form (``_prepare``)."""
+
+    blk: np.ndarray          # (blocks, 3) int64: size k, offset into the N-vectors, offset into lam
+    perm: np.ndarray         # stack index of every internal (block-after-block) entry
+    gptr: np.ndarray         # G in the internal row order, CSR (N x n)
+    gcol: np.ndarray
+    gval: np.ndarray
+    fptr: np.ndarray         # per (block b, unknown i): the nonzeros (fa, fc) with values fv of
+    fa: np.ndarray           # F_i on block b, from fptr[b n + i] to fptr[b n + i + 1]
+    fc: np.ndarray
+    fv: np.ndarray
     c: np.ndarray
     nu: int                  # barrier parameter of the cone: sum of block sizes
+    G: np.ndarray            # dense G, internal row order (N, n)
+    G_pinv: np.ndarray       # (n, N) pseudo-inverse of G: cold primal start and dual polish
+    fpar: np.ndarray         # the float options in _FLOAT_OPTIONS order
+    ipar: np.ndarray         # max_iter, stall
     opts: dict
-    G_pinv: np.ndarray       # (n, N) pseudo-inverse of G, for the cold primal start
-
-
-def _sym(X):
-    return 0.5 * (X + np.swapaxes(X, -1, -2))
 
 
 class IpmBackend(Backend):
-    """Primal-dual interior point (self-dual embedding, NT direction, Mehrotra); numpy only."""
+    """Primal-dual interior point (self-dual embedding, NT direction, Mehrotra), compiled."""
 
     name = "ipm"
-    modules = ()
+    modules = ("numba",)
 
     # ------------------------------------------------------------------ setup
     def _prepare(self, form, options):
@@ -126,32 +121,57 @@ class IpmBackend(Backend):
             if isinstance(opts[key], bool) or not isinstance(opts[key], (int, np.integer)) or opts[key] < 1:
                 raise ValueError(f"{key} must be an integer >= 1, got {opts[key]!r}")
             opts[key] = int(opts[key])
-        for key in ("tol_feas", "tol_dual", "tol_gap", "tol_compl", "tol_infeas", "dual_start", "warm_floor", "warm_floor_dual"):
+        for key in ("tol_feas", "tol_dual", "tol_gap", "tol_compl", "tol_infeas", "dual_start", "warm_floor",
+                    "warm_floor_dual", "warm_gap"):
             try:
                 opts[key] = float(opts[key])
             except (TypeError, ValueError):
                 opts[key] = float("nan")
             if not opts[key] > 0:
                 raise ValueError(f"{key} must be a number > 0, got {options.get(key)!r}")
-        if not 0 < float(opts["step"]) < 1:
-            raise ValueError(f"step must be a number in (0, 1), got {opts['step']!r}")
+        try:
+            opts["step"] = float(opts["step"])
+        except (TypeError, ValueError):
+            opts["step"] = float("nan")
+        if not 0 < opts["step"] < 1:
+            raise ValueError(f"step must be a number in (0, 1), got {options.get('step')!r}")
         G = np.asarray(form.G.toarray(), dtype=float)
         n = G.shape[1]
-        groups, perm = [], []
+        perm, blk, zoff, loff = [], [], 0, 0
         for k, idx, pos in form.size_groups():
             # pos[b] lists the entries of block b column by column; reshaped in C order each
             # k x k slice is the block's transpose, i.e. the block itself (symmetric, checked)
             F = G[pos].reshape(len(idx), k, k, n)
             if not np.allclose(F, F.transpose(0, 2, 1, 3), rtol=0, atol=1e-12 * max(1.0, np.abs(F).max())):
                 raise ValueError("form.G has non-symmetric block columns: not a symmetric SDP")
-            groups.append(_Group(k, len(idx), np.ascontiguousarray(F.transpose(0, 3, 1, 2)), pos))
             perm.append(pos.ravel())
+            for _ in idx:
+                blk.append((k, zoff, loff))
+                zoff += k * k
+                loff += k
         perm = np.concatenate(perm)
         Gd = np.ascontiguousarray(G[perm])
         if np.linalg.matrix_rank(Gd) < n:
             raise ValueError("form.G does not have full column rank: the Schur complement is singular")
-        return _Data(groups=groups, G=Gd, perm=perm, c=np.asarray(form.c, dtype=float).copy(),
-                     nu=int(sum(g.k * g.count for g in groups)), opts=opts, G_pinv=np.linalg.pinv(Gd))
+        Gd[np.abs(Gd) <= 1e-300] = 0.0
+        csr = sp.csr_matrix(Gd)
+        fptr, fa, fc, fv = [0], [], [], []
+        for k, o, _ in blk:
+            Fb = Gd[o:o + k * k].reshape(k, k, n)
+            for i in range(n):
+                a, b = np.nonzero(Fb[:, :, i])
+                fa.extend(a)
+                fc.extend(b)
+                fv.extend(Fb[a, b, i])
+                fptr.append(len(fa))
+        as_i = lambda v: np.ascontiguousarray(v, dtype=np.int64)   # noqa: E731
+        as_f = lambda v: np.ascontiguousarray(v, dtype=float)      # noqa: E731
+        return _Data(blk=as_i(blk).reshape(-1, 3), perm=as_i(perm),
+                     gptr=as_i(csr.indptr), gcol=as_i(csr.indices), gval=as_f(csr.data),
+                     fptr=as_i(fptr), fa=as_i(fa), fc=as_i(fc), fv=as_f(fv),
+                     c=as_f(form.c), nu=loff, G=Gd, G_pinv=np.ascontiguousarray(np.linalg.pinv(Gd)),
+                     fpar=as_f([opts[k] for k in _FLOAT_OPTIONS]),
+                     ipar=as_i([opts["max_iter"], opts["stall"]]), opts=opts)
 
     # ------------------------------------------------------------------ solve
     def _run(self, data, form, h):
@@ -164,7 +184,11 @@ class IpmBackend(Backend):
             full = self._last.get(id(self._data))
             if full is not None and full[1] is not None:
                 self._last[id(data)] = (full[0], np.asarray(full[1])[self.form.relaxed_index])
-        return super()._run(data, form, h)
+        raw = super()._run(data, form, h)
+        point = raw.info.pop("warm_point", None)
+        if point is not None and id(data) in self._last:
+            self._last[id(data)] = point
+        return raw
 
     def _solve(self, data, h, warm):
         t0 = time.perf_counter()
@@ -173,321 +197,971 @@ class IpmBackend(Backend):
         return raw
 
 
-# ---------------------------------------------------------------------- helpers
-def _split(data, v):
-    """Internal (group-order) vector -> list of (count, k, k) views."""
-    out, o = [], 0
-    for g in data.groups:
-        out.append(v[o:o + g.size].reshape(g.count, g.k, g.k))
-        o += g.size
-    return out
-
-
-def _join(mats):
-    return np.concatenate([np.ravel(m) for m in mats])
-
-
-def _eye_blocks(data):
-    return [np.broadcast_to(np.eye(g.k), (g.count, g.k, g.k)).copy() for g in data.groups]
-
-
-def _floor_eigenvalues(mats, rel):
-    """Each block with its eigenvalues raised to >= rel * max(1, its largest |eigenvalue|)."""
-    out = []
-    for X in mats:
-        lam, V = np.linalg.eigh(_sym(X))
-        top = np.maximum(1.0, np.abs(lam).max(axis=1, keepdims=True))
-        out.append((V * np.maximum(lam, rel * top)[:, None, :]) @ np.swapaxes(V, -1, -2))
-    return out
-
-
-def _shift_inside(mats):
-    """CVXOPT's initial-point rule: if the blocks are not comfortably PD, add (1 - lambda_min) I."""
-    lmin = min(float(np.linalg.eigvalsh(_sym(X))[:, 0].min()) for X in mats)
-    scale = max(1.0, max(float(np.abs(X).max()) for X in mats))
-    if lmin <= 1e-8 * scale:
-        mats = [X + (1.0 - lmin) * np.eye(X.shape[-1]) for X in mats]
-    return mats
-
-
-def _start(data, hi, warm):
-    """Initial (y, S, Z, tau, kappa, warm used) in the internal order.
-
-    Cold: the least-squares primal point y0 = argmin ||h + G y|| shifted into the cone (as
-    CVXOPT's conelp) and Z0 = dual_start * I. The embedding reduces all residuals at one rate,
-    so the dual one (||G^T Z0|| ~ 3e3 on the CSTR) converges last; the dual polish at the end
-    takes care of it, and the value of dual_start only trades iterations (see DEFAULTS).
-    Warm: the previous (y, Z), eigenvalues floored (moved off the boundary of the cone).
-    """
-    n = data.c.size
-    if warm is not None:
-        y0, Z0 = warm
-        if y0 is not None and np.shape(y0) == (n,) and np.all(np.isfinite(y0)):
-            y = np.array(y0, dtype=float)
-            S = _floor_eigenvalues(_split(data, hi + data.G @ y), data.opts["warm_floor"])
-            if Z0 is not None and np.shape(Z0) == (data.perm.size,) and np.all(np.isfinite(Z0)):
-                Z = _floor_eigenvalues(_split(data, np.asarray(Z0, dtype=float)[data.perm]),
-                                       data.opts["warm_floor_dual"])
-            else:
-                Z = [data.opts["dual_start"] * e for e in _eye_blocks(data)]
-            sz = float(_join(S) @ _join(Z))
-            return y, S, Z, 1.0, max(sz / data.nu, 1e-12), True
-    y = -(data.G_pinv @ hi)
-    S = _shift_inside(_split(data, hi + data.G @ y))
-    return y, S, [data.opts["dual_start"] * e for e in _eye_blocks(data)], 1.0, 1.0, False
-
-
-def _nt_factors(Ls, Lz):
-    """NT scaling from Cholesky factors S = Ls Ls^T, Z = Lz Lz^T (batched).
-
-    With Lz^T Ls = U diag(lam) V^T: R = Ls V lam^-1/2 and R^-1 = lam^-1/2 U^T Lz^T, so that
-    R^-1 S R^-T = R^T Z R = diag(lam) (CVXOPT's construction; no matrix inverse).
-    """
-    U, lam, Vt = np.linalg.svd(np.swapaxes(Lz, -1, -2) @ Ls)
-    rl = 1.0 / np.sqrt(lam)
-    R = (Ls @ np.swapaxes(Vt, -1, -2)) * rl[:, None, :]
-    Ri = rl[:, :, None] * (np.swapaxes(U, -1, -2) @ np.swapaxes(Lz, -1, -2))
-    return lam, R, Ri
-
-
-class _Stop(Exception):
-    pass
-
-
-# ---------------------------------------------------------------------- the algorithm
 def _solve_hsd(data, h, warm):
-    o = data.opts
-    c, Gd, groups = data.c, data.G, data.groups
-    hi = h[data.perm]                       # internal order
-    hb = _split(data, hi)
-    hscale = max(1.0, float(np.abs(hi).max()))
-    cscale = max(1.0, float(np.abs(c).max()))
-    y, S, Z, tau, kappa, warm_used = _start(data, hi, warm)
-    info = {"warm": warm_used}
-    try:
-        scal = [_nt_factors(np.linalg.cholesky(_sym(Sb)), np.linalg.cholesky(_sym(Zb))) for Sb, Zb in zip(S, Z)]
-    except np.linalg.LinAlgError as exc:
-        return RawResult(None, None, "failed", f"initial point not interior: {exc}", 0, info=info)
-    Si, Zi = _join(S), _join(Z)
-    eyes = [np.eye(g.k) for g in groups]
-    eye = _join([np.broadcast_to(e, (g.count, g.k, g.k)) for e, g in zip(eyes, groups)])
-    offsets = np.cumsum([0] + [g.size for g in groups])
-    sl = [slice(offsets[j], offsets[j + 1]) for j in range(len(groups))]
-    status, outcome = "max iterations", "inaccurate"
-    best, best_merit, since_best = None, np.inf, 0
-    it = 0
-    for it in range(o["max_iter"] + 1):
-        # ---------------------------------------------------------- residuals, stopping
-        rp = Si - Gd @ y - hi * tau
-        GtZ = Gd.T @ Zi
-        rd = GtZ - c * tau
-        cy, hz = float(c @ y), float(hi @ Zi)
-        rg = kappa + cy + hz
-        sz = float(Si @ Zi)
-        mu = (sz + tau * kappa) / (data.nu + 1)
-        pcost = cy / tau
-        pres = float(np.abs(rp).max()) / tau / hscale
-        dres = float(np.abs(rd).max()) / tau / cscale
-        relgap = abs(cy + hz) / tau / max(1.0, abs(pcost))
-        compl = sz / (tau * tau) / max(1.0, abs(pcost))
-        merit = max(pres / o["tol_feas"], dres / o["tol_dual"], relgap / o["tol_gap"], compl / o["tol_compl"])
-        if o["verbose"]:
-            print(f"{it:3d} pcost={pcost:.9g} pres={pres:.2e} dres={dres:.2e} relgap={relgap:.2e} "
-                  f"compl={compl:.2e} tau={tau:.2e} kappa={kappa:.2e}")
-        if merit < best_merit:
-            best, best_merit, since_best = (y.copy(), Zi.copy(), tau, pres, dres, relgap), merit, 0
-        else:
-            since_best += 1
-        if merit <= 1.0:
-            status, outcome = "optimal", "solved"
-            break
-        if hz < 0 and float(np.abs(GtZ).max()) / (-hz) <= o["tol_infeas"]:
-            status, outcome = "primal infeasible", "infeasible"
-            break
-        if cy < 0 and float(np.abs(Si - Gd @ y).max()) / (-cy) <= o["tol_infeas"]:
-            status, outcome = "dual infeasible", "failed"
-            break
-        if since_best >= o["stall"] and best_merit < 1e3:
-            status = "stalled"   # rounding limits progress: return the best iterate
-            break
-        if it == o["max_iter"]:
-            break
-        try:
-            y, Si, Zi, tau, kappa, scal = _iterate(data, hb, hi, y, Si, Zi, tau, kappa, scal, rp, rd, rg, mu,
-                                                   eyes, eye, sl)
-        except _Stop as exc:
-            status = str(exc)
-            break
-    info.update(iterations=it, pres=best[3], dres=best[4], relgap=best[5], final_tau=tau, final_kappa=kappa)
-    Zs = np.empty_like(Zi)
-    if outcome == "infeasible":
+    """Run the compiled embedding (:func:`_hsd`) and turn its output into a RawResult."""
+    n, N = data.c.size, data.perm.size
+    hi = np.ascontiguousarray(h[data.perm])
+    mode, y0, Z0 = 0, np.zeros(n), np.zeros(N)
+    if warm is not None:
+        yw, Zw = warm
+        if yw is not None and np.shape(yw) == (n,) and np.all(np.isfinite(yw)):
+            mode, y0 = 2, np.ascontiguousarray(yw, dtype=float)
+            if Zw is not None and np.shape(Zw) == (N,) and np.all(np.isfinite(Zw)):
+                mode, Z0 = 1, np.ascontiguousarray(np.asarray(Zw, dtype=float)[data.perm])
+    hist = np.full((data.opts["max_iter"] + 1, 13), np.nan)
+    (code, it, y, Zi, tau, kappa, hz, yb, Zb, taub, pres, dres, relgap, has_warm, yw, Zw) = _hsd(
+        data.blk, data.nu, data.gptr, data.gcol, data.gval, data.fptr, data.fa, data.fc, data.fv,
+        data.c, hi, data.G_pinv, y0, Z0, mode, data.fpar, data.ipar, hist)
+    status = _STATUS[code]
+    info = {"warm": mode > 0}
+    if data.opts["verbose"]:
+        for j in range(it + 1):
+            p = hist[j]
+            print(f"{j:3d} pcost={p[0]:.9g} pres={p[1]:.2e} dres={p[2]:.2e} relgap={p[3]:.2e} "
+                  f"compl={p[4]:.2e} tau={p[5]:.2e} kappa={p[6]:.2e}"
+                  + (f"  a_aff={p[7]:.3f} sigma={p[8]:.2e} alpha={p[9]:.3f} rot={p[10]:.0f} eigmin={p[11]:.0f} halv={p[12]:.0f}" if np.isfinite(p[9]) else ""))
+    if code == _NOTINTERIOR:
+        return RawResult(None, None, "failed", status, 0, info=info)
+    info.update(iterations=it, pres=pres, dres=dres, relgap=relgap, final_tau=tau, final_kappa=kappa)
+    Zs = np.empty(N)
+    if code == _PINF:
         Zs[data.perm] = Zi
-        return RawResult(y=None, Z=Zs / (-hz), outcome=outcome, solver_status=status, iterations=it, info=info)
-    if outcome == "failed":
-        return RawResult(y=None, Z=None, outcome=outcome, solver_status=status, iterations=it, info=info)
-    yb, Zb, taub = best[:3]
+        return RawResult(y=None, Z=Zs / (-hz), outcome="infeasible", solver_status=status, iterations=it, info=info)
+    if code == _DINF:
+        return RawResult(y=None, Z=None, outcome="failed", solver_status=status, iterations=it, info=info)
+    outcome = "solved" if code == _OPTIMAL else "inaccurate"
     Zb = Zb / taub
     # dual polish: the least-norm correction onto G^T Z = c. The method leaves a dual residual
     # ~1e3 times its primal one (the embedding reduces both at one rate from a start where the
     # dual one is larger); the correction is of that size, far below Z's scale (~1e5 on the
     # CSTR), so Z stays PSD to rounding, the gap moves by <h, dZ> only, and the certificate
     # (which recomputes everything) judges the result
-    Zb = Zb - data.G_pinv.T @ (Gd.T @ Zb - c)
+    Zb = Zb - data.G_pinv.T @ (data.G.T @ Zb - data.c)
     Zs[data.perm] = Zb
+    if has_warm:
+        Zws = np.empty(N)
+        Zws[data.perm] = Zw
+        info["warm_point"] = (yw, Zws)
     return RawResult(y=yb / taub, Z=Zs, outcome=outcome, solver_status=status, iterations=it, info=info)
 
 
-def _iterate(data, hb, hi, y, Si, Zi, tau, kappa, scal, rp, rd, rg, mu, eyes, eye, sl):
-    """One predictor-corrector step of the embedding; returns the new iterate and scaling."""
-    o, c, Gd, groups = data.opts, data.c, data.G, data.groups
-    n = c.size
-    T = np.swapaxes
-    lam_l = [s[0] for s in scal]
-    Ri_l = [s[2] for s in scal]
-    RiT_l = [T(Ri, -1, -2) for Ri in Ri_l]
-    # ---------------------------------------------------------- Schur complement
-    # P_i = R^-1 F_i R^-T per block (two batched matmuls per size group); B = [vec P_i]
-    # as two batched (k x k)(k x n k) products per group on a precomputed layout of the F_i
-    # (measured 30 % faster than broadcasting (count, 1, k, k) @ (count, n, k, k))
-    Bp = []
-    for g, Ri, RiT in zip(groups, Ri_l, RiT_l):
-        X = (Ri @ g.Fk).reshape(g.count, g.k, n, g.k).transpose(0, 2, 1, 3).reshape(g.count, n * g.k, g.k)
-        Bp.append((X @ RiT).reshape(g.count, n, g.k * g.k).transpose(1, 0, 2).reshape(n, -1))
-    B = np.concatenate(Bp, axis=1)                                                     # (n, N)
-    M = B @ B.T
-    # Jacobi scaling before Cholesky keeps the pivots in range
-    dm = np.sqrt(np.diag(M))
-    if not (np.all(np.isfinite(M)) and np.all(dm > 0)):
-        raise _Stop("singular Schur complement")
-    try:
-        Lm = np.linalg.cholesky(M / dm[:, None] / dm[None, :])
-    except np.linalg.LinAlgError:
-        raise _Stop("Schur complement not positive definite (rounding)") from None
+# ====================================================================== compiled kernels
+# Everything below runs inside numba: one call per solve. Blocks are stored one after the
+# other in flat vectors (block b: k*k entries from zoff, row-major; the blocks of S, Z and h are
+# symmetric, so row- and column-major agree), its NT eigenvalues lam from loff.
+_JIT = dict(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract"})
+_EPS = 2.220446049250313e-16
 
-    def msolve(b):                     # M^-1 b by the (scaled) Cholesky factor; an explicit
-        # inverse of M is cheaper but wrecks the dual residual near the optimum (seen: 1e3)
-        return sla.cho_solve((Lm, True), b / dm, check_finite=False) / dm
+# status codes of _hsd (index into _STATUS)
+_MAXIT, _OPTIMAL, _PINF, _DINF, _STALLED, _SINGULAR, _NOTPD, _SMALLSTEP, _NOTINTERIOR = range(9)
+_STATUS = ("max iterations", "optimal", "primal infeasible", "dual infeasible", "stalled",
+           "singular Schur complement", "Schur complement not positive definite (rounding)",
+           "step too small", "initial point not interior")
 
-    def scale(v):                      # X -> R^-1 X R^-T per block
-        return _join([Ri @ v[s].reshape(Ri.shape) @ RiT for Ri, RiT, s in zip(Ri_l, RiT_l, sl)])
 
-    hh = _join([Ri @ X @ RiT for Ri, RiT, X in zip(Ri_l, RiT_l, hb)])
-    g_ = B @ hh
-    cmg = c - g_
-    v = msolve(g_ + c)
-    den = float(cmg @ v) + float(hh @ hh) + kappa / tau
-    lamv = _join([lam[:, :, None] * e for lam, e in zip(lam_l, eyes)])
-    lam2 = lamv * lamv
-    inv_lsum = _join([2.0 / (lam[:, :, None] + lam[:, None, :]) for lam in lam_l])
-    inv_sqrt = _join([1.0 / np.sqrt(lam[:, :, None] * lam[:, None, :]) for lam in lam_l])
+@njit(**_JIT)
+def _chol(A, L, k):
+    """Lower Cholesky factor of the k x k A (lower triangle read) into L; False if not PD."""
+    for j in range(k):
+        d = A[j, j]
+        for p in range(j):
+            d -= L[j, p] * L[j, p]
+        if not d > 0.0:
+            return False
+        d = np.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, k):
+            t = A[i, j]
+            for p in range(j):
+                t -= L[i, p] * L[j, p]
+            L[i, j] = t / d
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
 
-    def lin_solve(r1, r2h, r3, rc, rt):
-        """The linearised embedding, solved for (dy, Shat, Zhat, dtau, dkappa):
 
-        G^T dZ - c dtau = r1,  dS - G dy - h dtau = r2,  dkappa + c^T dy + <h, dZ> = r3,
-        lam o (Shat + Zhat) = rc,  kappa dtau + tau dkappa = rt   (o: symmetrised product),
-        with r2h = R^-1 r2 R^-T, dS = R Shat R^T, dZ = R^-T Zhat R^-1. Eliminating Shat, Zhat
-        and dkappa leaves M dy + (g + c) dtau = b1, (c - g)^T dy - (h_W + kappa/tau) dtau = b2.
-        """
-        D = rc * inv_lsum                      # Shat + Zhat
-        Dr = D - r2h
-        u = msolve(B @ Dr - r1)
-        b2 = r3 - rt / tau - float(hh @ Dr)
-        dtau = (float(cmg @ u) - b2) / den
-        dy = u - v * dtau
-        Sh = B.T @ dy + hh * dtau + r2h
-        return dy, Sh, D - Sh, dtau, (rt - kappa * dtau) / tau
+@njit(**_JIT)
+def _eig(A, V, d, e, k):
+    """Eigenvalues d and eigenvectors (columns of V) of the symmetric k x k A.
 
-    def step_length(Sh, Zh, dtau, dkap, cap, bisections=6):
-        """Largest alpha <= cap (to 2^-bisections relative, from below) keeping lam + alpha Shat and
-        lam + alpha Zhat PD and tau, kappa >= 0.
+    EISPACK's tred2/tql2 as transcribed in JAMA (Householder tridiagonalisation, implicit QL);
+    on 12 x 12 matrices ~10 us here against ~22 us for LAPACK's dsyevd called from numba.
+    """
+    for i in range(k):
+        for j in range(k):
+            V[i, j] = A[i, j]
+    if k == 1:
+        d[0] = A[0, 0]
+        V[0, 0] = 1.0
+        return
+    for j in range(k):
+        d[j] = V[k - 1, j]
+    for i in range(k - 1, 0, -1):
+        scale = 0.0
+        h = 0.0
+        for kk in range(i):
+            scale += abs(d[kk])
+        if scale == 0.0:
+            e[i] = d[i - 1]
+            for j in range(i):
+                d[j] = V[i - 1, j]
+                V[i, j] = 0.0
+                V[j, i] = 0.0
+        else:
+            for kk in range(i):
+                d[kk] /= scale
+                h += d[kk] * d[kk]
+            f = d[i - 1]
+            g = np.sqrt(h)
+            if f > 0:
+                g = -g
+            e[i] = scale * g
+            h = h - f * g
+            d[i - 1] = f - g
+            for j in range(i):
+                e[j] = 0.0
+            for j in range(i):
+                f = d[j]
+                V[j, i] = f
+                g = e[j] + V[j, j] * f
+                for kk in range(j + 1, i):
+                    g += V[kk, j] * d[kk]
+                    e[kk] += V[kk, j] * f
+                e[j] = g
+            f = 0.0
+            for j in range(i):
+                e[j] /= h
+                f += e[j] * d[j]
+            hh = f / (h + h)
+            for j in range(i):
+                e[j] -= hh * d[j]
+            for j in range(i):
+                f = d[j]
+                g = e[j]
+                for kk in range(j, i):
+                    V[kk, j] -= (f * e[kk] + g * d[kk])
+                d[j] = V[i - 1, j]
+                V[i, j] = 0.0
+        d[i] = h
+    for i in range(k - 1):
+        V[k - 1, i] = V[i, i]
+        V[i, i] = 1.0
+        h = d[i + 1]
+        if h != 0.0:
+            for kk in range(i + 1):
+                d[kk] = V[kk, i + 1] / h
+            for j in range(i + 1):
+                g = 0.0
+                for kk in range(i + 1):
+                    g += V[kk, i + 1] * V[kk, j]
+                for kk in range(i + 1):
+                    V[kk, j] -= g * d[kk]
+        for kk in range(i + 1):
+            V[kk, i + 1] = 0.0
+    for j in range(k):
+        d[j] = V[k - 1, j]
+        V[k - 1, j] = 0.0
+    V[k - 1, k - 1] = 1.0
+    e[0] = 0.0
+    # tql2 on the transpose (eigenvectors as rows: the rotations run along contiguous rows)
+    for i in range(k):
+        for j in range(i + 1, k):
+            t = V[i, j]
+            V[i, j] = V[j, i]
+            V[j, i] = t
+    for i in range(1, k):
+        e[i - 1] = e[i]
+    e[k - 1] = 0.0
+    f = 0.0
+    tst1 = 0.0
+    for l in range(k):
+        tst1 = max(tst1, abs(d[l]) + abs(e[l]))
+        m = l
+        while m < k:
+            if abs(e[m]) <= _EPS * tst1:
+                break
+            m += 1
+        if m > l:
+            for _it in range(60):
+                g = d[l]
+                p = (d[l + 1] - g) / (2.0 * e[l])
+                r = np.sqrt(p * p + 1.0)
+                if p < 0:
+                    r = -r
+                d[l] = e[l] / (p + r)
+                d[l + 1] = e[l] * (p + r)
+                dl1 = d[l + 1]
+                h = g - d[l]
+                for i in range(l + 2, k):
+                    d[i] -= h
+                f = f + h
+                p = d[m]
+                c = 1.0
+                c2 = c
+                c3 = c
+                el1 = e[l + 1]
+                s = 0.0
+                s2 = 0.0
+                for i in range(m - 1, l - 1, -1):
+                    c3 = c2
+                    c2 = c
+                    s2 = s
+                    g = c * e[i]
+                    h = c * p
+                    r = np.sqrt(p * p + e[i] * e[i])
+                    e[i + 1] = s * r
+                    s = e[i] / r
+                    c = p / r
+                    p = c * d[i] - s * g
+                    d[i + 1] = h + s * (c * g + s * d[i])
+                    for kk in range(k):
+                        h = V[i + 1, kk]
+                        V[i + 1, kk] = s * V[i, kk] + c * h
+                        V[i, kk] = c * V[i, kk] - s * h
+                p = -s * s2 * c3 * el1 * e[l] / dl1
+                e[l] = s * p
+                d[l] = c * p
+                if not abs(e[l]) > _EPS * tst1:
+                    break
+        d[l] = d[l] + f
+        e[l] = 0.0
+    for i in range(k):
+        for j in range(i + 1, k):
+            t = V[i, j]
+            V[i, j] = V[j, i]
+            V[j, i] = t
 
-        Found by bisection on batched Cholesky tests of I + alpha lam^-1/2 (.) lam^-1/2: on these
-        small blocks LAPACK's Cholesky costs ~1/20 of an eigenvalue solve, and ~8 tests beat
-        the exact eigvalsh (measured: ~40 % of the iteration time before).
-        """
-        a = cap
-        if dtau < 0:
-            a = min(a, -tau / dtau)
-        if dkap < 0:
-            a = min(a, -kappa / dkap)
-        # all blocks zero-padded into one batch: one Cholesky call per test (per-call overhead
-        # of numpy's linalg dominates on these sizes)
-        X = np.zeros((2 * nblk, kmax, kmax))
-        for s, g, o0 in zip(sl, groups, blk0):
-            X[o0:o0 + g.count, :g.k, :g.k] = (Sh[s] * inv_sqrt[s]).reshape(g.count, g.k, g.k)
-            X[nblk + o0:nblk + o0 + g.count, :g.k, :g.k] = (Zh[s] * inv_sqrt[s]).reshape(g.count, g.k, g.k)
 
-        def interior(t):
-            try:
-                np.linalg.cholesky(eye_max + t * X)
-                return True
-            except np.linalg.LinAlgError:
-                return False
-
-        if interior(a):
-            return a
-        hi, lo = a, 0.5 * a
-        while not interior(lo):
-            hi, lo = lo, 0.5 * lo
-            if lo < 1e-12:
-                return 0.0
-        for _ in range(bisections):
-            mid = 0.5 * (lo + hi)
-            if interior(mid):
-                lo = mid
-            else:
-                hi = mid
-        return lo
-
-    kmax = max(g.k for g in groups)
-    nblk = sum(g.count for g in groups)
-    blk0 = np.cumsum([0] + [g.count for g in groups])[:-1]
-    eye_max = np.eye(kmax)
-    rph = scale(rp)
-    # predictor (affine scaling): residuals and complementarity to zero
-    dy, Sh, Zh, dtau, dkap = lin_solve(-rd, -rph, -rg, -lam2, -tau * kappa)
-    a_aff = step_length(Sh, Zh, dtau, dkap, 1.0, bisections=3)   # only sets sigma
-    sigma = (1.0 - a_aff) ** 3
-    # corrector: residuals reduced by (1 - sigma), centring sigma*mu, second-order term
-    sz_ = _join([_sym(Sh[s].reshape(g.count, g.k, g.k) @ Zh[s].reshape(g.count, g.k, g.k))
-                 for s, g in zip(sl, groups)])
-    rc = -lam2 + sigma * mu * eye - sz_
-    rt = -tau * kappa + sigma * mu - dtau * dkap
-    r1, r2, r3 = -(1 - sigma) * rd, -(1 - sigma) * rp, -(1 - sigma) * rg
-    r2h = -(1 - sigma) * rph
-    dy, Sh, Zh, dtau, dkap = lin_solve(r1, r2h, r3, rc, rt)
-    alpha = min(1.0, o["step"] * step_length(Sh, Zh, dtau, dkap, 1.0 / o["step"]))
-    if alpha < 0.5 * a_aff:
-        # the second-order term can block the step far from the central path (seen on warm
-        # starts: alpha ~ 0.01 against a_aff ~ 0.6); then try the direction without it
-        d2 = lin_solve(r1, r2h, r3, -lam2 + sigma * mu * eye, -tau * kappa + sigma * mu)
-        a2 = min(1.0, o["step"] * step_length(*d2[1:], 1.0 / o["step"]))
-        if a2 > alpha:
-            (dy, Sh, Zh, dtau, dkap), alpha = d2, a2
-    # scaling update in the scaled space: lam + alpha Shat = L1 L1^T, lam + alpha Zhat = L2 L2^T,
-    # then S = (R L1)(R L1)^T and Z = (R^-T L2)(R^-T L2)^T give the new factors directly
-    for _ in range(20):
-        try:
-            new = []
-            for (lam, R, Ri), e, s, g in zip(scal, eyes, sl, groups):
-                # (Cholesky reads one triangle only: no symmetrisation needed)
-                L1 = np.linalg.cholesky(lam[:, :, None] * e + alpha * Sh[s].reshape(g.count, g.k, g.k))
-                L2 = np.linalg.cholesky(lam[:, :, None] * e + alpha * Zh[s].reshape(g.count, g.k, g.k))
-                lam2_, R2, Ri2 = _nt_factors(L1, L2)
-                new.append((lam2_, R @ R2, Ri2 @ Ri))
+@njit(**_JIT)
+def _eigmin(A, W, d, e, v, w, k):
+    """Smallest eigenvalue of the symmetric k x k A (Householder tridiagonalisation without
+    vectors, then bisection on Sturm counts to 1e-12 of the Gershgorin interval)."""
+    for i in range(k):
+        for j in range(k):
+            W[i, j] = A[i, j]
+    for j in range(k - 2):
+        d[j] = W[j, j]
+        nrm = 0.0
+        for i in range(j + 1, k):
+            nrm += W[i, j] * W[i, j]
+        nrm = np.sqrt(nrm)
+        if nrm == 0.0:
+            e[j] = 0.0
+            continue
+        x0 = W[j + 1, j]
+        alpha = -nrm if x0 > 0 else nrm
+        e[j] = alpha
+        for i in range(j + 1, k):
+            v[i] = W[i, j]
+        v[j + 1] = x0 - alpha
+        beta = 1.0 / (alpha * alpha - alpha * x0)
+        pv = 0.0
+        for i in range(j + 1, k):
+            t = 0.0
+            for l in range(j + 1, k):
+                t += W[i, l] * v[l]
+            w[i] = beta * t
+            pv += w[i] * v[i]
+        K = 0.5 * beta * pv
+        for i in range(j + 1, k):
+            w[i] -= K * v[i]
+        for i in range(j + 1, k):
+            for l in range(j + 1, k):
+                W[i, l] -= v[i] * w[l] + w[i] * v[l]
+    if k >= 2:
+        d[k - 2] = W[k - 2, k - 2]
+        e[k - 2] = W[k - 1, k - 2]
+    d[k - 1] = W[k - 1, k - 1]
+    lo = d[0]
+    hi = d[0]
+    for i in range(k):
+        r = 0.0
+        if i > 0:
+            r += abs(e[i - 1])
+        if i < k - 1:
+            r += abs(e[i])
+        lo = min(lo, d[i] - r)
+        hi = max(hi, d[i] + r)
+    span = max(hi - lo, 1e-300)
+    tiny = _EPS * span
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        q = d[0] - mid
+        neg = q < 0
+        if not neg:
+            for i in range(1, k):
+                if q == 0.0:
+                    q = tiny
+                q = d[i] - mid - e[i - 1] * e[i - 1] / q
+                if q < 0:
+                    neg = True
+                    break
+        if neg:
+            hi = mid
+        else:
+            lo = mid
+        if hi - lo <= 1e-12 * span:
             break
-        except np.linalg.LinAlgError:
-            alpha *= 0.5                       # rounding put the step on the boundary
+    return lo
+
+
+@njit(**_JIT)
+def _nt(L1, L2, k, lam, Ti, A, C, V, BT, d, e):
+    """NT scaling of the pair S = L1 L1^T, Z = L2 L2^T (lower Cholesky factors).
+
+    With L2^T L1 = U diag(lam) V^T: Ti = lam^-1/2 U^T L2^T satisfies Ti S Ti^T =
+    Ti^-T Z Ti^-1 = diag(lam) (CVXOPT's construction). The SVD is computed as the eigenvectors
+    V of (L2^T L1)^T (L2^T L1), then one-sided Jacobi sweeps on the columns of L2^T L1 V until
+    they are orthogonal to rounding: the squaring costs accuracy in the small singular values,
+    the sweeps restore it (rotations are rare: the columns start nearly orthogonal). Returns
+    the number of rotations, or -1 if a singular value is zero. A, C, V, BT are k x k scratch.
+
+    (Loops in the "axpy" order, innermost along contiguous rows: ~2.5x faster than the dot
+    order on 12 x 12 matrices here, and faster than BLAS calls at this size.)
+    """
+    for p in range(k):                      # A = L2^T L1 (both lower triangular)
+        for q in range(k):
+            A[p, q] = 0.0
+    for r in range(k):
+        for p in range(r + 1):
+            a = L2[r, p]
+            for q in range(r + 1):
+                A[p, q] += a * L1[r, q]
+    for p in range(k):                      # C = A^T A
+        for q in range(k):
+            C[p, q] = 0.0
+    for r in range(k):
+        for p in range(k):
+            a = A[r, p]
+            for q in range(k):
+                C[p, q] += a * A[r, q]
+    _eig(C, V, d, e, k)
+    for p in range(k):                      # C <- A^T (rows: the columns of A)
+        for q in range(k):
+            C[p, q] = A[q, p]
+    for i in range(k):                      # BT[i] = (A v_i)^T; V^T into A (rows v_i)
+        for p in range(k):
+            BT[i, p] = 0.0
+        for q in range(k):
+            a = V[q, i]
+            for p in range(k):
+                BT[i, p] += a * C[q, p]
+    for i in range(k):
+        for q in range(k):
+            A[i, q] = V[q, i]
+    for i in range(k):
+        t = 0.0
+        for p in range(k):
+            t += BT[i, p] * BT[i, p]
+        d[i] = t
+    nrot = 0
+    for _sweep in range(30):
+        rotated = False
+        for i in range(k - 1):
+            for j in range(i + 1, k):
+                g = 0.0
+                for p in range(k):
+                    g += BT[i, p] * BT[j, p]
+                if abs(g) <= 1e-15 * np.sqrt(d[i] * d[j]):
+                    continue
+                rotated = True
+                nrot += 1
+                zeta = (d[j] - d[i]) / (2.0 * g)
+                t = (1.0 if zeta >= 0 else -1.0) / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+                cs = 1.0 / np.sqrt(1.0 + t * t)
+                sn = cs * t
+                di = 0.0
+                dj = 0.0
+                for p in range(k):
+                    bi, bj = BT[i, p], BT[j, p]
+                    bi2 = cs * bi - sn * bj
+                    bj2 = sn * bi + cs * bj
+                    BT[i, p] = bi2
+                    BT[j, p] = bj2
+                    di += bi2 * bi2
+                    dj += bj2 * bj2
+                    vi, vj = A[i, p], A[j, p]
+                    A[i, p] = cs * vi - sn * vj
+                    A[j, p] = sn * vi + cs * vj
+                d[i] = di
+                d[j] = dj
+        if not rotated:
+            break
+    for p in range(k):                      # C <- L2^T
+        for q in range(k):
+            C[p, q] = L2[q, p]
+    for i in range(k):
+        lam[i] = np.sqrt(d[i])
+        if not lam[i] > 0.0:
+            return -1
+        f = 1.0 / (lam[i] * np.sqrt(lam[i]))    # U = BT^T / lam, times lam^-1/2
+        for p in range(k):
+            Ti[i, p] = 0.0
+        for r in range(k):
+            b = f * BT[i, r]
+            for p in range(r, k):
+                Ti[i, p] += b * C[r, p]
+    return nrot
+
+
+@njit(**_JIT)
+def _matmul(A, B, out, k):
+    """out = A B (k x k)."""
+    for p in range(k):
+        for q in range(k):
+            out[p, q] = 0.0
+        for r in range(k):
+            a = A[p, r]
+            for q in range(k):
+                out[p, q] += a * B[r, q]
+
+
+@njit(**_JIT)
+def _scale(Ri, RiT, X, out, tmp, k):
+    """out = Ri X Ri^T (symmetric X; RiT = Ri^T)."""
+    _matmul(Ri, X, tmp, k)
+    _matmul(tmp, RiT, out, k)
+    _symmetrise(out, k)
+
+
+@njit(**_JIT)
+def _unscale(Ri, RiT, X, out, tmp, k):
+    """out = Ri^T X Ri (symmetric X; RiT = Ri^T)."""
+    _matmul(X, Ri, tmp, k)
+    _matmul(RiT, tmp, out, k)
+    _symmetrise(out, k)
+
+
+@njit(**_JIT)
+def _symmetrise(X, k):
+    for p in range(k):
+        for q in range(p + 1, k):
+            t = 0.5 * (X[p, q] + X[q, p])
+            X[p, q] = t
+            X[q, p] = t
+
+
+@njit(**_JIT)
+def _floor_block(X, rel, V, d, e, k):
+    """X (k x k, symmetric) with its eigenvalues raised to >= rel * max(1, max |eigenvalue|)."""
+    _eig(X, V, d, e, k)
+    top = 1.0
+    for i in range(k):
+        top = max(top, abs(d[i]))
+    for i in range(k):
+        d[i] = max(d[i], rel * top)
+    for p in range(k):
+        for q in range(p, k):
+            t = 0.0
+            for i in range(k):
+                t += V[p, i] * d[i] * V[q, i]
+            X[p, q] = t
+            X[q, p] = t
+
+
+@njit(**_JIT)
+def _gmul(gptr, gcol, gval, y, out):
+    """out = G y (G in CSR, internal row order)."""
+    for r in range(out.size):
+        t = 0.0
+        for j in range(gptr[r], gptr[r + 1]):
+            t += gval[j] * y[gcol[j]]
+        out[r] = t
+
+
+@njit(**_JIT)
+def _gtmul(gptr, gcol, gval, z, out):
+    """out = G^T z."""
+    out[:] = 0.0
+    for r in range(z.size):
+        zr = z[r]
+        for j in range(gptr[r], gptr[r + 1]):
+            out[gcol[j]] += gval[j] * zr
+
+
+@njit(**_JIT)
+def _cho_solve(Lm, dm, b, x, n):
+    """x = M^-1 b with M = diag(dm) Lm Lm^T diag(dm)."""
+    for i in range(n):
+        t = b[i] / dm[i]
+        for j in range(i):
+            t -= Lm[i, j] * x[j]
+        x[i] = t / Lm[i, i]
+    for i in range(n - 1, -1, -1):
+        t = x[i]
+        for j in range(i + 1, n):
+            t -= Lm[j, i] * x[j]
+        x[i] = t / Lm[i, i]
+    for i in range(n):
+        x[i] /= dm[i]
+
+
+@njit(**_JIT)
+def _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, r3, rc, rt,
+               D, Dr, tmpn, u, dy, Sh, Zh):
+    """The linearised embedding, solved for (dy, Shat, Zhat) (returns dtau, dkappa):
+
+    G^T dZ - c dtau = r1,  dS - G dy - h dtau = r2,  dkappa + c^T dy + <h, dZ> = r3,
+    lam o (Shat + Zhat) = rc,  kappa dtau + tau dkappa = rt   (o: symmetrised product),
+    with r2h = R^-1 r2 R^-T, dS = R Shat R^T, dZ = R^-T Zhat R^-1. Eliminating Shat, Zhat
+    and dkappa leaves M dy + (g + c) dtau = b1, (c - g)^T dy - (h_W + kappa/tau) dtau = b2.
+    """
+    n = dy.size
+    hd = 0.0
+    for j in range(D.size):
+        D[j] = rc[j] * inv_lsum[j]
+        Dr[j] = D[j] - r2h[j]
+        hd += hh[j] * Dr[j]
+    tmpn[:] = np.dot(Bm, Dr)
+    for i in range(n):
+        tmpn[i] -= r1[i]
+    _cho_solve(Lm, dm, tmpn, u, n)
+    b2 = r3 - rt / tau - hd
+    cu = 0.0
+    for i in range(n):
+        cu += cmg[i] * u[i]
+    dtau = (cu - b2) / den
+    for i in range(n):
+        dy[i] = u[i] - v[i] * dtau
+    Sh[:] = np.dot(dy, Bm)
+    for j in range(D.size):
+        Sh[j] += hh[j] * dtau + r2h[j]
+        Zh[j] = D[j] - Sh[j]
+    return dtau, (rt - kappa * dtau) / tau
+
+
+@njit(**_JIT)
+def _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa, cap, X, L, W, d, e, v, w, cnt):
+    """Largest alpha <= cap keeping lam + alpha Shat, lam + alpha Zhat PD and tau, kappa >= 0.
+
+    Per block, a Cholesky test of I + a lam^-1/2 (.) lam^-1/2 at the current bound a (~0.5 us
+    on a 12 x 12 block); only blocks that fail it get their smallest eigenvalue computed
+    (~3 us), which gives the exact bound a = -1 / lambda_min.
+    """
+    a = cap
+    if dtau < 0:
+        a = min(a, -tau / dtau)
+    if dkap < 0:
+        a = min(a, -kappa / dkap)
+    for b in range(blk.shape[0]):
+        k, o = blk[b, 0], blk[b, 1]
+        for which in range(2):
+            src = Sh if which == 0 else Zh
+            for p in range(k):
+                for q in range(k):
+                    j = o + p * k + q
+                    X[p, q] = src[j] * inv_sqrt[j]
+            for p in range(k):
+                for q in range(k):
+                    W[p, q] = a * X[p, q]
+                W[p, p] += 1.0
+            if not _chol(W, L, k):
+                lmin = _eigmin(X, W, d, e, v, w, k)
+                cnt[1] += 1
+                if lmin < 0:
+                    a = min(a, -1.0 / lmin)
+    return a
+
+
+@njit(**_JIT)
+def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, ipar, hist):
+    """The homogeneous self-dual embedding, start to finish (see the module docstring).
+
+    mode 0: cold start; 1: warm from (y0, Z0); 2: warm from y0 with a cold dual.
+    Returns (status, iterations, y, Z, tau, kappa, <h, Z>, and the best iterate
+    y_b, Z_b, tau_b with its pres, dres, relgap).
+    """
+    tol_feas, tol_dual, tol_gap, tol_compl, tol_infeas = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4]
+    step, dual_start, warm_floor, warm_floor_dual, warm_gap = fpar[5], fpar[6], fpar[7], fpar[8], fpar[9]
+    max_iter, stall = ipar[0], ipar[1]
+    nb = blk.shape[0]
+    n = c.size
+    N = hi.size
+    kmax = 1
+    for b in range(nb):
+        kmax = max(kmax, blk[b, 0])
+    # workspace (allocated once per solve)
+    X = np.empty((kmax, kmax))
+    L1 = np.empty((kmax, kmax))
+    L2 = np.empty((kmax, kmax))
+    W1 = np.empty((kmax, kmax))
+    W2 = np.empty((kmax, kmax))
+    W3 = np.empty((kmax, kmax))
+    W4 = np.empty((kmax, kmax))
+    Tn = np.empty((kmax, kmax))
+    dk = np.empty(kmax)
+    ek = np.empty(kmax)
+    vk = np.empty(kmax)
+    wk = np.empty(kmax)
+    lamk = np.empty(kmax)
+    Bm = np.zeros((n, N))
+    RiT = np.zeros(N)
+    ybuf = np.empty(n * kmax * kmax)
+    act = np.empty(n, dtype=np.int64)
+    cnt = np.zeros(3, dtype=np.int64)     # diagnostics: Jacobi rotations, eigmin calls, halvings
+    M = np.empty((n, n))
+    Lm = np.zeros((n, n))
+    dm = np.empty(n)
+    Ri = np.zeros(N)
+    Ri_new = np.zeros(N)
+    lam = np.empty(nu)
+    lam_new = np.empty(nu)
+    eye = np.zeros(N)
+    for b in range(nb):
+        k, o = blk[b, 0], blk[b, 1]
+        for p in range(k):
+            eye[o + p * k + p] = 1.0
+    hscale = 1.0
+    for j in range(N):
+        hscale = max(hscale, abs(hi[j]))
+    cscale = 1.0
+    for i in range(n):
+        cscale = max(cscale, abs(c[i]))
+
+    # ---------------------------------------------------------------- start point
+    y = np.empty(n)
+    S = np.empty(N)
+    Z = np.empty(N)
+    tmpN = np.empty(N)
+    if mode == 0:
+        y[:] = -np.dot(Gpinv, hi)
+        _gmul(gptr, gcol, gval, y, S)
+        smax = 1.0
+        lmin = np.inf
+        for j in range(N):
+            S[j] += hi[j]
+            smax = max(smax, abs(S[j]))
+        for b in range(nb):
+            k, o = blk[b, 0], blk[b, 1]
+            Sb = S[o:o + k * k].reshape((k, k))
+            lmin = min(lmin, _eigmin(Sb, W1, dk, ek, vk, wk, k))
+        # CVXOPT's initial-point rule: if S is not comfortably PD, add (1 - lambda_min) I
+        if lmin <= 1e-8 * smax:
+            for j in range(N):
+                S[j] += (1.0 - lmin) * eye[j]
+        for j in range(N):
+            Z[j] = dual_start * eye[j]
+        tau, kappa = 1.0, 1.0
     else:
-        raise _Stop("step too small")
-    if alpha < 1e-10:
-        raise _Stop("step too small")
-    # dS from the linearised primal equation itself (dS = G dy + h dtau + r2, exact in the
-    # original coordinates) rather than as R Shat R^T: the primal residual then falls by exactly
-    # 1 - alpha (1 - sigma) per step instead of drifting up near the optimum (seen: 5e-9 -> 3e-7)
-    dS = Gd @ dy + hi * dtau + r2
-    dZ = _join([RiT @ Zh[s].reshape(Ri.shape) @ Ri for Ri, RiT, s in zip(Ri_l, RiT_l, sl)])
-    if o["verbose"]:
-        print(f"     a_aff={a_aff:.3f} sigma={sigma:.2e} alpha={alpha:.3f}")
-    return (y + alpha * dy, Si + alpha * dS, Zi + alpha * dZ, tau + alpha * dtau, kappa + alpha * dkap, new)
+        y[:] = y0
+        _gmul(gptr, gcol, gval, y, S)
+        for j in range(N):
+            S[j] += hi[j]
+        for b in range(nb):
+            k, o = blk[b, 0], blk[b, 1]
+            _floor_block(S[o:o + k * k].reshape((k, k)), warm_floor, W1, dk, ek, k)
+        if mode == 1:
+            Z[:] = Z0
+            for b in range(nb):
+                k, o = blk[b, 0], blk[b, 1]
+                _floor_block(Z[o:o + k * k].reshape((k, k)), warm_floor_dual, W1, dk, ek, k)
+        else:
+            for j in range(N):
+                Z[j] = dual_start * eye[j]
+        tau = 1.0
+        kappa = max(np.dot(S, Z) / nu, 1e-12)
+    # initial NT scaling
+    for b in range(nb):
+        k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
+        ok = _chol(S[o:o + k * k].reshape((k, k)), L1, k) and _chol(Z[o:o + k * k].reshape((k, k)), L2, k)
+        if ok:
+            ok = _nt(L1, L2, k, lamk, Tn, W1, W2, W3, W4, dk, ek) >= 0
+        if not ok:
+            return (_NOTINTERIOR, 0, y, Z, tau, kappa, 0.0, y, Z, tau, np.inf, np.inf, np.inf, False, y, Z)
+        for p in range(k):
+            lam[lo + p] = lamk[p]
+            for q in range(k):
+                Ri[o + p * k + q] = Tn[p, q]
+
+    # ---------------------------------------------------------------- iteration
+    rp = np.empty(N)
+    GtZ = np.empty(n)
+    rd = np.empty(n)
+    hh = np.empty(N)
+    rph = np.empty(N)
+    lam2 = np.zeros(N)
+    inv_lsum = np.zeros(N)
+    inv_sqrt = np.zeros(N)
+    g_ = np.empty(n)
+    cmg = np.empty(n)
+    v = np.empty(n)
+    tmpn = np.empty(n)
+    u = np.empty(n)
+    D = np.empty(N)
+    Dr = np.empty(N)
+    dy = np.empty(n)
+    Sh = np.empty(N)
+    Zh = np.empty(N)
+    dy2 = np.empty(n)
+    Sh2 = np.empty(N)
+    Zh2 = np.empty(N)
+    rc = np.empty(N)
+    r1 = np.empty(n)
+    r2 = np.empty(N)
+    r2h = np.empty(N)
+    dS = np.empty(N)
+    yb = y.copy()
+    Zb = Z.copy()
+    yw = np.zeros(n)
+    Zw = np.zeros(N)
+    has_warm = False
+    taub, pres_b, dres_b, relgap_b = tau, np.inf, np.inf, np.inf
+    best_merit = np.inf
+    since_best = 0
+    status = _MAXIT
+    hz = 0.0
+    it = 0
+    while True:
+        # ------------------------------------------------------ residuals, stopping
+        _gmul(gptr, gcol, gval, y, rp)
+        pr_inf = 0.0          # ||S - G y||_inf, for the dual infeasibility test
+        pres = 0.0
+        for j in range(N):
+            pr_inf = max(pr_inf, abs(S[j] - rp[j]))
+            rp[j] = S[j] - rp[j] - hi[j] * tau
+            pres = max(pres, abs(rp[j]))
+        _gtmul(gptr, gcol, gval, Z, GtZ)
+        dres = 0.0
+        gz_inf = 0.0
+        for i in range(n):
+            rd[i] = GtZ[i] - c[i] * tau
+            dres = max(dres, abs(rd[i]))
+            gz_inf = max(gz_inf, abs(GtZ[i]))
+        cy = np.dot(c, y)
+        hz = np.dot(hi, Z)
+        rg = kappa + cy + hz
+        sz = np.dot(S, Z)
+        mu = (sz + tau * kappa) / (nu + 1)
+        pcost = cy / tau
+        pres = pres / tau / hscale
+        dres = dres / tau / cscale
+        relgap = abs(cy + hz) / tau / max(1.0, abs(pcost))
+        compl = sz / (tau * tau) / max(1.0, abs(pcost))
+        merit = max(max(pres / tol_feas, dres / tol_dual), max(relgap / tol_gap, compl / tol_compl))
+        hist[it, 0] = pcost
+        hist[it, 1] = pres
+        hist[it, 2] = dres
+        hist[it, 3] = relgap
+        hist[it, 4] = compl
+        hist[it, 5] = tau
+        hist[it, 6] = kappa
+        if merit < best_merit:
+            yb[:] = y
+            Zb[:] = Z
+            taub, pres_b, dres_b, relgap_b = tau, pres, dres, relgap
+            best_merit = merit
+            since_best = 0
+        else:
+            since_best += 1
+        if not has_warm and relgap <= warm_gap and pres <= warm_gap:
+            for i in range(n):
+                yw[i] = y[i] / tau
+            for j in range(N):
+                Zw[j] = Z[j] / tau
+            has_warm = True
+        if merit <= 1.0:
+            status = _OPTIMAL
+            break
+        if hz < 0 and gz_inf / (-hz) <= tol_infeas:
+            status = _PINF
+            break
+        if cy < 0 and pr_inf / (-cy) <= tol_infeas:
+            status = _DINF
+            break
+        if since_best >= stall and best_merit < 1e3:
+            status = _STALLED        # rounding limits progress: return the best iterate
+            break
+        if it == max_iter:
+            break
+
+        # ------------------------------------------------------ Schur complement
+        # P_i = R^-1 F_i R^-T per block: Y_i = R^-1 F_i from the sparse F_i (one axpy per
+        # nonzero), then [Y_i] R^-T for all unknowns active on the block in one BLAS call;
+        # B = [vec P_i] (n x N), M = B B^T by BLAS
+        for b in range(nb):
+            k, o = blk[b, 0], blk[b, 1]
+            kk = k * k
+            rt = RiT[o:o + kk].reshape((k, k))
+            for p in range(k):
+                for q in range(k):
+                    rt[p, q] = Ri[o + q * k + p]
+            nact = 0
+            for i in range(n):
+                s0, s1 = fptr[b * n + i], fptr[b * n + i + 1]
+                if s0 == s1:
+                    continue
+                act[nact] = i
+                base = nact * kk
+                for r in range(base, base + kk):
+                    ybuf[r] = 0.0
+                for jj in range(s0, s1):
+                    a_, c_, val = fa[jj], fc[jj], fv[jj]
+                    for p in range(k):
+                        ybuf[base + p * k + c_] += val * rt[a_, p]
+                nact += 1
+            if nact == 0:
+                continue
+            Q = np.dot(ybuf[:nact * kk].reshape((nact * k, k)), rt)
+            Qf = Q.ravel()
+            for t in range(nact):
+                i = act[t]
+                for r in range(kk):
+                    Bm[i, o + r] = Qf[t * kk + r]
+        M[:, :] = np.dot(Bm, Bm.T)
+        # Jacobi scaling before Cholesky keeps the pivots in range
+        okm = True
+        for i in range(n):
+            if not (M[i, i] > 0.0 and M[i, i] < np.inf):
+                okm = False
+            dm[i] = np.sqrt(M[i, i])
+        if okm:
+            for i in range(n):
+                for j in range(n):
+                    if not abs(M[i, j]) < np.inf:
+                        okm = False
+        if not okm:
+            status = _SINGULAR
+            break
+        for i in range(n):
+            for j in range(n):
+                M[i, j] /= dm[i] * dm[j]
+        if not _chol(M, Lm, n):
+            status = _NOTPD
+            break
+
+        # ------------------------------------------------------ scaled quantities
+        for b in range(nb):
+            k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
+            Rib = Ri[o:o + k * k].reshape((k, k))
+            RiTb = RiT[o:o + k * k].reshape((k, k))
+            _scale(Rib, RiTb, hi[o:o + k * k].reshape((k, k)), hh[o:o + k * k].reshape((k, k)), W1, k)
+            _scale(Rib, RiTb, rp[o:o + k * k].reshape((k, k)), rph[o:o + k * k].reshape((k, k)), W1, k)
+            for p in range(k):
+                lp = lam[lo + p]
+                lam2[o + p * k + p] = lp * lp
+                for q in range(k):
+                    lq = lam[lo + q]
+                    inv_lsum[o + p * k + q] = 2.0 / (lp + lq)
+                    inv_sqrt[o + p * k + q] = 1.0 / np.sqrt(lp * lq)
+        g_[:] = np.dot(Bm, hh)
+        for i in range(n):
+            cmg[i] = c[i] - g_[i]
+            tmpn[i] = g_[i] + c[i]
+        _cho_solve(Lm, dm, tmpn, v, n)
+        den = np.dot(cmg, v) + np.dot(hh, hh) + kappa / tau
+
+        # ------------------------------------------------------ predictor
+        for i in range(n):
+            r1[i] = -rd[i]
+        for j in range(N):
+            r2h[j] = -rph[j]
+            rc[j] = -lam2[j]
+        dtau, dkap = _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, -rg,
+                                rc, -tau * kappa, D, Dr, tmpn, u, dy, Sh, Zh)
+        a_aff = _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa, 1.0,
+                             X, L1, W1, dk, ek, vk, wk, cnt)
+        # a_aff rounded down to a multiple of 1/8 (what the 3-step bisection of the numpy
+        # version gave): the stronger centring took fewer iterations on warm closed loops
+        a_aff = np.floor(a_aff * 8.0) / 8.0
+        sigma = (1.0 - a_aff) ** 3
+
+        # ------------------------------------------------------ corrector
+        # residuals reduced by (1 - sigma), centring sigma mu, second-order term sym(Sh Zh)
+        for b in range(nb):
+            k, o = blk[b, 0], blk[b, 1]
+            rcb = rc[o:o + k * k].reshape((k, k))
+            _matmul(Sh[o:o + k * k].reshape((k, k)), Zh[o:o + k * k].reshape((k, k)), rcb, k)
+            for p in range(k):
+                for q in range(p, k):
+                    t = -0.5 * (rcb[p, q] + rcb[q, p])
+                    rcb[p, q] = t
+                    rcb[q, p] = t
+        for j in range(N):
+            rc[j] += -lam2[j] + sigma * mu * eye[j]
+        rt = -tau * kappa + sigma * mu - dtau * dkap
+        f1 = -(1.0 - sigma)
+        for i in range(n):
+            r1[i] = f1 * rd[i]
+        for j in range(N):
+            r2[j] = f1 * rp[j]
+            r2h[j] = f1 * rph[j]
+        r3 = f1 * rg
+        dtau, dkap = _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, r3,
+                                rc, rt, D, Dr, tmpn, u, dy, Sh, Zh)
+        alpha = min(1.0, step * _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa,
+                                             1.0 / step, X, L1, W1, dk, ek, vk, wk, cnt))
+        if alpha < 0.5 * a_aff:
+            # the second-order term can block the step far from the central path (seen on
+            # warm starts: alpha ~ 0.01 against a_aff ~ 0.6); then try the direction without it
+            for j in range(N):
+                rc[j] = -lam2[j] + sigma * mu * eye[j]
+            dtau2, dkap2 = _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h,
+                                      r3, rc, -tau * kappa + sigma * mu, D, Dr, tmpn, u, dy2, Sh2, Zh2)
+            a2 = min(1.0, step * _step_length(blk, Sh2, Zh2, inv_sqrt, dtau2, dkap2, tau, kappa,
+                                              1.0 / step, X, L1, W1, dk, ek, vk, wk, cnt))
+            if a2 > alpha:
+                alpha, dtau, dkap = a2, dtau2, dkap2
+                dy[:] = dy2
+                Sh[:] = Sh2
+                Zh[:] = Zh2
+        hist[it, 7] = a_aff
+        hist[it, 8] = sigma
+        hist[it, 9] = alpha
+
+        # ------------------------------------------------------ scaling update
+        # in the scaled space: lam + alpha Shat = L1 L1^T, lam + alpha Zhat = L2 L2^T; the NT
+        # scaling of that pair composes with the current one (R^-1 <- T^-1 R^-1)
+        done = False
+        for _try in range(20):
+            ok = True
+            for b in range(nb):
+                k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
+                for p in range(k):
+                    for q in range(p + 1):
+                        W1[p, q] = alpha * Sh[o + p * k + q]
+                        W2[p, q] = alpha * Zh[o + p * k + q]
+                    W1[p, p] += lam[lo + p]
+                    W2[p, p] += lam[lo + p]
+                if not (_chol(W1, L1, k) and _chol(W2, L2, k)):
+                    ok = False
+                    break
+                nrot = _nt(L1, L2, k, lamk, Tn, W1, W2, W3, W4, dk, ek)
+                if nrot < 0:
+                    ok = False
+                    break
+                cnt[0] += nrot
+                for p in range(k):
+                    lam_new[lo + p] = lamk[p]
+                _matmul(Tn, Ri[o:o + k * k].reshape((k, k)), Ri_new[o:o + k * k].reshape((k, k)), k)
+            if ok:
+                done = True
+                break
+            alpha *= 0.5                 # rounding put the step on the boundary
+            cnt[2] += 1
+        if not done or alpha < 1e-10:
+            status = _SMALLSTEP
+            break
+        # dS from the linearised primal equation itself (dS = G dy + h dtau + r2, exact in the
+        # original coordinates) rather than as R Shat R^T: the primal residual then falls by
+        # exactly 1 - alpha (1 - sigma) per step instead of drifting up near the optimum
+        _gmul(gptr, gcol, gval, dy, dS)
+        for j in range(N):
+            S[j] += alpha * (dS[j] + hi[j] * dtau + r2[j])
+        for b in range(nb):
+            k, o = blk[b, 0], blk[b, 1]
+            _unscale(Ri[o:o + k * k].reshape((k, k)), RiT[o:o + k * k].reshape((k, k)), Zh[o:o + k * k].reshape((k, k)),
+                     tmpN[o:o + k * k].reshape((k, k)), W1, k)
+        for j in range(N):
+            Z[j] += alpha * tmpN[j]
+        for i in range(n):
+            y[i] += alpha * dy[i]
+        tau += alpha * dtau
+        kappa += alpha * dkap
+        lam[:] = lam_new
+        Ri[:] = Ri_new
+        hist[it, 10] = cnt[0]
+        hist[it, 11] = cnt[1]
+        hist[it, 12] = cnt[2]
+        cnt[:] = 0
+        it += 1
+    return (status, it, y, Z, tau, kappa, hz, yb, Zb, taub, pres_b, dres_b, relgap_b, has_warm, yw, Zw)
