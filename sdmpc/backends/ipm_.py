@@ -48,7 +48,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from numba import njit
 
 from ..solution import RawResult
@@ -65,21 +64,25 @@ DEFAULTS = {
     "tol_compl": 1e-7,       # relative complementarity <S, Z>
     "tol_infeas": 1e-8,      # ||G^T Z||_inf / -<h, Z> for a Farkas certificate (check_farkas
                              # needs ||.||_2 <= 1e-6; 1e-9 was out of reach on some start points)
-    "step": 0.99,            # fraction of the step to the boundary of the cone
+    "step": 0.98,            # fraction of the step to the boundary of the cone (exact step
+                             # lengths; 0.97-0.985 equal on warm closed loops, 0.99: +1 iteration)
     "dual_start": 100.0,     # cold start Z0 = dual_start * I; the CSTR's optimal dual is ~1e5
                              # (x0: 0.1 -> 32 iterations, 1 -> 29, 10 -> 24, 100 -> 21, 1e3 -> 23,
                              # 3e3: the far infeasible state no longer detected); pendulum and
                              # spring-mass iteration counts were insensitive to it
-    "warm_floor": 1e-8,      # warm start: eigenvalue floor of S relative to each block's largest
-    "warm_floor_dual": 1e-6, # ... and of Z (measured on CSTR closed loops: 1e-8 / 1e-6 best)
-    "warm_gap": 1e-3,        # warm start: the next solve starts from this solve's first iterate
-                             # with a relative gap below warm_gap (well centred), not its optimum
+    "warm_floor": 1e-6,      # warm start: eigenvalue floor of S relative to each block's largest
+    "warm_floor_dual": 1e-5, # ... and of Z (4 CSTR closed loops: 1e-6 / 1e-5 best with warm_gap)
+    "warm_gap": 0.3,         # warm start: the next solve starts from this solve's first iterate
+                             # with relative gap and primal residual below warm_gap (well
+                             # centred), not from its optimum (4 CSTR closed loops, median warm
+                             # iterations: optimum 13, 1e-3: 12.5, 0.1: 11, 0.3: 10-11, 1: 12)
+    "warm_centre": 0.0,      # warm start: raise the scaled point's eigen-pairs to >= warm_centre * mu
     "stall": 3,              # iterations without progress before returning the best iterate
     "verbose": False,
 }
 
 _FLOAT_OPTIONS = ("tol_feas", "tol_dual", "tol_gap", "tol_compl", "tol_infeas", "step",
-                  "dual_start", "warm_floor", "warm_floor_dual", "warm_gap")
+                  "dual_start", "warm_floor", "warm_floor_dual", "warm_gap", "warm_centre")
 
 
 @dataclass
@@ -88,16 +91,14 @@ class _Data:
 
     blk: np.ndarray          # (blocks, 3) int64: size k, offset into the N-vectors, offset into lam
     perm: np.ndarray         # stack index of every internal (block-after-block) entry
-    gptr: np.ndarray         # G in the internal row order, CSR (N x n)
-    gcol: np.ndarray
-    gval: np.ndarray
     fptr: np.ndarray         # per (block b, unknown i): the nonzeros (fa, fc) with values fv of
     fa: np.ndarray           # F_i on block b, from fptr[b n + i] to fptr[b n + i + 1]
     fc: np.ndarray
     fv: np.ndarray
     c: np.ndarray
     nu: int                  # barrier parameter of the cone: sum of block sizes
-    G: np.ndarray            # dense G, internal row order (N, n)
+    G: np.ndarray            # dense G, internal row order (N, n): G y and G^T Z by BLAS
+    GT: np.ndarray           # its transpose, C-contiguous (n x 16 columns: faster than sparse)
     G_pinv: np.ndarray       # (n, N) pseudo-inverse of G: cold primal start and dual polish
     fpar: np.ndarray         # the float options in _FLOAT_OPTIONS order
     ipar: np.ndarray         # max_iter, stall
@@ -130,6 +131,12 @@ class IpmBackend(Backend):
             if not opts[key] > 0:
                 raise ValueError(f"{key} must be a number > 0, got {options.get(key)!r}")
         try:
+            opts["warm_centre"] = float(opts["warm_centre"])
+        except (TypeError, ValueError):
+            opts["warm_centre"] = float("nan")
+        if not opts["warm_centre"] >= 0:
+            raise ValueError(f"warm_centre must be a number >= 0, got {options.get('warm_centre')!r}")
+        try:
             opts["step"] = float(opts["step"])
         except (TypeError, ValueError):
             opts["step"] = float("nan")
@@ -154,7 +161,6 @@ class IpmBackend(Backend):
         if np.linalg.matrix_rank(Gd) < n:
             raise ValueError("form.G does not have full column rank: the Schur complement is singular")
         Gd[np.abs(Gd) <= 1e-300] = 0.0
-        csr = sp.csr_matrix(Gd)
         fptr, fa, fc, fv = [0], [], [], []
         for k, o, _ in blk:
             Fb = Gd[o:o + k * k].reshape(k, k, n)
@@ -167,9 +173,9 @@ class IpmBackend(Backend):
         as_i = lambda v: np.ascontiguousarray(v, dtype=np.int64)   # noqa: E731
         as_f = lambda v: np.ascontiguousarray(v, dtype=float)      # noqa: E731
         return _Data(blk=as_i(blk).reshape(-1, 3), perm=as_i(perm),
-                     gptr=as_i(csr.indptr), gcol=as_i(csr.indices), gval=as_f(csr.data),
                      fptr=as_i(fptr), fa=as_i(fa), fc=as_i(fc), fv=as_f(fv),
-                     c=as_f(form.c), nu=loff, G=Gd, G_pinv=np.ascontiguousarray(np.linalg.pinv(Gd)),
+                     c=as_f(form.c), nu=loff, G=Gd, GT=np.ascontiguousarray(Gd.T),
+                     G_pinv=np.ascontiguousarray(np.linalg.pinv(Gd)),
                      fpar=as_f([opts[k] for k in _FLOAT_OPTIONS]),
                      ipar=as_i([opts["max_iter"], opts["stall"]]), opts=opts)
 
@@ -210,7 +216,7 @@ def _solve_hsd(data, h, warm):
                 mode, Z0 = 1, np.ascontiguousarray(np.asarray(Zw, dtype=float)[data.perm])
     hist = np.full((data.opts["max_iter"] + 1, 13), np.nan)
     (code, it, y, Zi, tau, kappa, hz, yb, Zb, taub, pres, dres, relgap, has_warm, yw, Zw) = _hsd(
-        data.blk, data.nu, data.gptr, data.gcol, data.gval, data.fptr, data.fa, data.fc, data.fv,
+        data.blk, data.nu, data.G, data.GT, data.fptr, data.fa, data.fc, data.fv,
         data.c, hi, data.G_pinv, y0, Z0, mode, data.fpar, data.ipar, hist)
     status = _STATUS[code]
     info = {"warm": mode > 0}
@@ -433,79 +439,6 @@ def _eig(A, V, d, e, k):
 
 
 @njit(**_JIT)
-def _eigmin(A, W, d, e, v, w, k):
-    """Smallest eigenvalue of the symmetric k x k A (Householder tridiagonalisation without
-    vectors, then bisection on Sturm counts to 1e-12 of the Gershgorin interval)."""
-    for i in range(k):
-        for j in range(k):
-            W[i, j] = A[i, j]
-    for j in range(k - 2):
-        d[j] = W[j, j]
-        nrm = 0.0
-        for i in range(j + 1, k):
-            nrm += W[i, j] * W[i, j]
-        nrm = np.sqrt(nrm)
-        if nrm == 0.0:
-            e[j] = 0.0
-            continue
-        x0 = W[j + 1, j]
-        alpha = -nrm if x0 > 0 else nrm
-        e[j] = alpha
-        for i in range(j + 1, k):
-            v[i] = W[i, j]
-        v[j + 1] = x0 - alpha
-        beta = 1.0 / (alpha * alpha - alpha * x0)
-        pv = 0.0
-        for i in range(j + 1, k):
-            t = 0.0
-            for l in range(j + 1, k):
-                t += W[i, l] * v[l]
-            w[i] = beta * t
-            pv += w[i] * v[i]
-        K = 0.5 * beta * pv
-        for i in range(j + 1, k):
-            w[i] -= K * v[i]
-        for i in range(j + 1, k):
-            for l in range(j + 1, k):
-                W[i, l] -= v[i] * w[l] + w[i] * v[l]
-    if k >= 2:
-        d[k - 2] = W[k - 2, k - 2]
-        e[k - 2] = W[k - 1, k - 2]
-    d[k - 1] = W[k - 1, k - 1]
-    lo = d[0]
-    hi = d[0]
-    for i in range(k):
-        r = 0.0
-        if i > 0:
-            r += abs(e[i - 1])
-        if i < k - 1:
-            r += abs(e[i])
-        lo = min(lo, d[i] - r)
-        hi = max(hi, d[i] + r)
-    span = max(hi - lo, 1e-300)
-    tiny = _EPS * span
-    for _ in range(100):
-        mid = 0.5 * (lo + hi)
-        q = d[0] - mid
-        neg = q < 0
-        if not neg:
-            for i in range(1, k):
-                if q == 0.0:
-                    q = tiny
-                q = d[i] - mid - e[i - 1] * e[i - 1] / q
-                if q < 0:
-                    neg = True
-                    break
-        if neg:
-            hi = mid
-        else:
-            lo = mid
-        if hi - lo <= 1e-12 * span:
-            break
-    return lo
-
-
-@njit(**_JIT)
 def _nt(L1, L2, k, lam, Ti, A, C, V, BT, d, e):
     """NT scaling of the pair S = L1 L1^T, Z = L2 L2^T (lower Cholesky factors).
 
@@ -642,9 +575,114 @@ def _symmetrise(X, k):
 
 
 @njit(**_JIT)
-def _floor_block(X, rel, V, d, e, k):
-    """X (k x k, symmetric) with its eigenvalues raised to >= rel * max(1, max |eigenvalue|)."""
-    _eig(X, V, d, e, k)
+def _eig_bounds(A, W, d, e, v, w, k):
+    """(smallest, largest) eigenvalue of the symmetric k x k A (tridiagonalisation without
+    vectors, then bisection on Sturm counts to 1e-12 of the Gershgorin interval)."""
+    _tridiag(A, W, d, e, v, w, k)
+    return _sturm(d, e, k, 0), _sturm(d, e, k, 1)
+
+
+@njit(**_JIT)
+def _eigmin(A, W, d, e, v, w, k):
+    """Smallest eigenvalue of the symmetric k x k A (as :func:`_eig_bounds`)."""
+    _tridiag(A, W, d, e, v, w, k)
+    return _sturm(d, e, k, 0)
+
+
+@njit(**_JIT)
+def _tridiag(A, W, d, e, v, w, k):
+    """Householder tridiagonalisation of the symmetric A (copied to W): diagonal d,
+    subdiagonal e[0..k-2]; no vectors."""
+    for i in range(k):
+        for j in range(k):
+            W[i, j] = A[i, j]
+    for j in range(k - 2):
+        d[j] = W[j, j]
+        nrm = 0.0
+        for i in range(j + 1, k):
+            nrm += W[i, j] * W[i, j]
+        nrm = np.sqrt(nrm)
+        if nrm == 0.0:
+            e[j] = 0.0
+            continue
+        x0 = W[j + 1, j]
+        alpha = -nrm if x0 > 0 else nrm
+        e[j] = alpha
+        for i in range(j + 1, k):
+            v[i] = W[i, j]
+        v[j + 1] = x0 - alpha
+        beta = 1.0 / (alpha * alpha - alpha * x0)
+        for l in range(j + 1, k):
+            w[l] = 0.0
+        for i in range(j + 1, k):
+            a = v[i]
+            for l in range(j + 1, k):
+                w[l] += a * W[i, l]
+        pv = 0.0
+        for i in range(j + 1, k):
+            w[i] *= beta
+            pv += w[i] * v[i]
+        K = 0.5 * beta * pv
+        for i in range(j + 1, k):
+            w[i] -= K * v[i]
+        for i in range(j + 1, k):
+            vi, wi = v[i], w[i]
+            for l in range(j + 1, k):
+                W[i, l] -= vi * w[l] + wi * v[l]
+    if k >= 2:
+        d[k - 2] = W[k - 2, k - 2]
+        e[k - 2] = W[k - 1, k - 2]
+    d[k - 1] = W[k - 1, k - 1]
+
+
+@njit(**_JIT)
+def _sturm(d, e, k, top):
+    """Smallest (top = 0) or largest (top = 1) eigenvalue of the tridiagonal (d, e)."""
+    lo = d[0]
+    hi = d[0]
+    for i in range(k):
+        r = 0.0
+        if i > 0:
+            r += abs(e[i - 1])
+        if i < k - 1:
+            r += abs(e[i])
+        lo = min(lo, d[i] - r)
+        hi = max(hi, d[i] + r)
+    span = max(hi - lo, 1e-300)
+    tiny = _EPS * span
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        # count of eigenvalues below mid (Sturm sequence of the LDL^T pivots)
+        q = d[0] - mid
+        cnt = 1 if q < 0 else 0
+        if top == 1 or cnt == 0:
+            for i in range(1, k):
+                if q == 0.0:
+                    q = tiny
+                q = d[i] - mid - e[i - 1] * e[i - 1] / q
+                if q < 0:
+                    cnt += 1
+                    if top == 0:
+                        break
+        if (top == 0 and cnt >= 1) or (top == 1 and cnt == k):
+            hi = mid
+        else:
+            lo = mid
+        if hi - lo <= 1e-12 * span:
+            break
+    return lo if top == 0 else hi
+
+
+@njit(**_JIT)
+def _floor_block(X, rel, Wk, wv, k):
+    """X (k x k, symmetric) with its eigenvalues raised to >= rel * max(1, max |eigenvalue|);
+    the eigen-decomposition only when the bounds show that a floor applies."""
+    lmin, lmax = _eig_bounds(X, Wk[0], wv[0], wv[1], wv[2], wv[3], k)
+    top = max(1.0, max(abs(lmin), abs(lmax)))
+    if lmin >= rel * top:
+        return
+    V, d = Wk[1], wv[0]
+    _eig(X, V, d, wv[1], k)
     top = 1.0
     for i in range(k):
         top = max(top, abs(d[i]))
@@ -657,26 +695,6 @@ def _floor_block(X, rel, V, d, e, k):
                 t += V[p, i] * d[i] * V[q, i]
             X[p, q] = t
             X[q, p] = t
-
-
-@njit(**_JIT)
-def _gmul(gptr, gcol, gval, y, out):
-    """out = G y (G in CSR, internal row order)."""
-    for r in range(out.size):
-        t = 0.0
-        for j in range(gptr[r], gptr[r + 1]):
-            t += gval[j] * y[gcol[j]]
-        out[r] = t
-
-
-@njit(**_JIT)
-def _gtmul(gptr, gcol, gval, z, out):
-    """out = G^T z."""
-    out[:] = 0.0
-    for r in range(z.size):
-        zr = z[r]
-        for j in range(gptr[r], gptr[r + 1]):
-            out[gcol[j]] += gval[j] * zr
 
 
 @njit(**_JIT)
@@ -731,7 +749,7 @@ def _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, r3, r
 
 
 @njit(**_JIT)
-def _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa, cap, X, L, W, d, e, v, w, cnt):
+def _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa, cap, Wk, wv, cnt):
     """Largest alpha <= cap keeping lam + alpha Shat, lam + alpha Zhat PD and tau, kappa >= 0.
 
     Per block, a Cholesky test of I + a lam^-1/2 (.) lam^-1/2 at the current bound a (~0.5 us
@@ -743,20 +761,22 @@ def _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa, cap, X, L, W, d,
         a = min(a, -tau / dtau)
     if dkap < 0:
         a = min(a, -kappa / dkap)
+    W, L, X = Wk[0], Wk[1], Wk[2]
     for b in range(blk.shape[0]):
         k, o = blk[b, 0], blk[b, 1]
         for which in range(2):
             src = Sh if which == 0 else Zh
             for p in range(k):
-                for q in range(k):
+                for q in range(p + 1):
                     j = o + p * k + q
-                    X[p, q] = src[j] * inv_sqrt[j]
-            for p in range(k):
-                for q in range(k):
-                    W[p, q] = a * X[p, q]
+                    W[p, q] = a * src[j] * inv_sqrt[j]
                 W[p, p] += 1.0
             if not _chol(W, L, k):
-                lmin = _eigmin(X, W, d, e, v, w, k)
+                for p in range(k):
+                    for q in range(k):
+                        j = o + p * k + q
+                        X[p, q] = src[j] * inv_sqrt[j]
+                lmin = _eigmin(X, W, wv[0], wv[1], wv[2], wv[3], k)
                 cnt[1] += 1
                 if lmin < 0:
                     a = min(a, -1.0 / lmin)
@@ -764,15 +784,276 @@ def _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa, cap, X, L, W, d,
 
 
 @njit(**_JIT)
-def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, ipar, hist):
+def _start(blk, nu, Gd, hi, Gpinv, y0, Z0, mode, dual_start, warm_floor, warm_floor_dual,
+           eye, y, S, Z, Wk, wv):
+    """Initial (y, S, Z) in place; returns (tau, kappa).
+
+    Cold (mode 0): the least-squares primal point y0 = argmin ||h + G y|| shifted into the cone
+    (as CVXOPT's conelp) and Z0 = dual_start * I. The embedding reduces all residuals at one
+    rate, so the dual one converges last; the dual polish at the end takes care of it, and the
+    value of dual_start only trades iterations (see DEFAULTS).
+    Warm (mode 1, 2): y0 and Z0 (mode 2: Z0 = dual_start * I), eigenvalues floored.
+    """
+    nb = blk.shape[0]
+    N = hi.size
+    if mode == 0:
+        y[:] = -np.dot(Gpinv, hi)
+    else:
+        y[:] = y0
+    S[:] = np.dot(Gd, y)
+    smax = 1.0
+    for j in range(N):
+        S[j] += hi[j]
+        smax = max(smax, abs(S[j]))
+    if mode == 0:
+        lmin = np.inf
+        for b in range(nb):
+            k, o = blk[b, 0], blk[b, 1]
+            lmin = min(lmin, _eigmin(S[o:o + k * k].reshape((k, k)), Wk[0], wv[0], wv[1], wv[2], wv[3], k))
+        # CVXOPT's initial-point rule: if S is not comfortably PD, add (1 - lambda_min) I
+        if lmin <= 1e-8 * smax:
+            for j in range(N):
+                S[j] += (1.0 - lmin) * eye[j]
+    else:
+        for b in range(nb):
+            k, o = blk[b, 0], blk[b, 1]
+            _floor_block(S[o:o + k * k].reshape((k, k)), warm_floor, Wk, wv, k)
+    if mode == 1:
+        Z[:] = Z0
+        for b in range(nb):
+            k, o = blk[b, 0], blk[b, 1]
+            _floor_block(Z[o:o + k * k].reshape((k, k)), warm_floor_dual, Wk, wv, k)
+    else:
+        for j in range(N):
+            Z[j] = dual_start * eye[j]
+    if mode == 0:
+        return 1.0, 1.0
+    return 1.0, max(np.dot(S, Z) / nu, 1e-12)
+
+
+@njit(**_JIT)
+def _init_scaling(blk, S, Z, lam, Ri, Wk, wv, centre):
+    """NT scaling of the start point from the Cholesky factors of S and Z; False if either
+    is not positive definite.
+
+    centre > 0 (warm starts): eigen-pairs of the scaled point with lam_i^2 < centre * mu
+    (mu = <S, Z> / nu) are raised to that level by adding R diag(delta) R^T to S and
+    R^-T diag(delta) R^-1 to Z, which keeps R the NT scaling (lam <- lam + delta): the warm
+    point's smallest products are what blocks the first steps.
+    """
+    L1, L2, T = Wk[0], Wk[1], Wk[2]
+    for b in range(blk.shape[0]):
+        k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
+        if not (_chol(S[o:o + k * k].reshape((k, k)), L1, k) and _chol(Z[o:o + k * k].reshape((k, k)), L2, k)):
+            return False
+        if _nt(L1, L2, k, wv[0], T, Wk[3], Wk[4], Wk[5], Wk[6], wv[1], wv[2]) < 0:
+            return False
+        for p in range(k):
+            lam[lo + p] = wv[0][p]
+            for q in range(k):
+                Ri[o + p * k + q] = T[p, q]
+    if centre <= 0:
+        return True
+    mu = 0.0
+    for i in range(lam.size):
+        mu += lam[i] * lam[i]
+    thr = np.sqrt(centre * mu / lam.size)
+    Rb, tmp = Wk[3], Wk[4]
+    for b in range(blk.shape[0]):
+        k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
+        low = False
+        for p in range(k):
+            low = low or lam[lo + p] < thr
+        if not low:
+            continue
+        Rib = Ri[o:o + k * k].reshape((k, k))
+        if not _inverse(Rib, Rb, tmp, k):
+            return False
+        for i in range(k):
+            dl = max(0.0, thr - lam[lo + i])
+            if dl == 0.0:
+                continue
+            lam[lo + i] += dl
+            for p in range(k):
+                a = dl * Rb[p, i]
+                b2 = dl * Rib[i, p]
+                for q in range(k):
+                    S[o + p * k + q] += a * Rb[q, i]
+                    Z[o + p * k + q] += b2 * Rib[i, q]
+    return True
+
+
+@njit(**_JIT)
+def _inverse(A, X, W, k):
+    """X = A^-1 (k x k) by Gauss-Jordan elimination with partial pivoting on the copy W."""
+    for p in range(k):
+        for q in range(k):
+            W[p, q] = A[p, q]
+            X[p, q] = 1.0 if p == q else 0.0
+    for j in range(k):
+        piv = j
+        for i in range(j + 1, k):
+            if abs(W[i, j]) > abs(W[piv, j]):
+                piv = i
+        if W[piv, j] == 0.0:
+            return False
+        if piv != j:
+            for q in range(k):
+                t = W[j, q]
+                W[j, q] = W[piv, q]
+                W[piv, q] = t
+                t = X[j, q]
+                X[j, q] = X[piv, q]
+                X[piv, q] = t
+        f = 1.0 / W[j, j]
+        for q in range(k):
+            W[j, q] *= f
+            X[j, q] *= f
+        for i in range(k):
+            if i != j:
+                g = W[i, j]
+                if g != 0.0:
+                    for q in range(k):
+                        W[i, q] -= g * W[j, q]
+                        X[i, q] -= g * X[j, q]
+    return True
+
+
+@njit(**_JIT)
+def _schur(blk, fptr, fa, fc, fv, Ri, RiT, ybuf, act, Bm, M, Lm, dm):
+    """Bm = [vec P_i] (n x N), P_i = R^-1 F_i R^-T, and the Jacobi-scaled Cholesky factor
+    (Lm, dm) of M = Bm Bm^T. Returns 0, or _SINGULAR / _NOTPD.
+
+    Per block: Y_i = R^-1 F_i from the sparse F_i (one axpy per nonzero), then [Y_i] R^-T for
+    all unknowns active on the block in one BLAS call; M = Bm Bm^T by BLAS.
+    """
+    n = M.shape[0]
+    for b in range(blk.shape[0]):
+        k, o = blk[b, 0], blk[b, 1]
+        kk = k * k
+        rt = RiT[o:o + kk].reshape((k, k))
+        for p in range(k):
+            for q in range(k):
+                rt[p, q] = Ri[o + q * k + p]
+        nact = 0
+        for i in range(n):
+            s0, s1 = fptr[b * n + i], fptr[b * n + i + 1]
+            if s0 == s1:
+                continue
+            act[nact] = i
+            base = nact * kk
+            for r in range(base, base + kk):
+                ybuf[r] = 0.0
+            for jj in range(s0, s1):
+                a_, c_, val = fa[jj], fc[jj], fv[jj]
+                for p in range(k):
+                    ybuf[base + p * k + c_] += val * rt[a_, p]
+            nact += 1
+        if nact == 0:
+            continue
+        Q = np.dot(ybuf[:nact * kk].reshape((nact * k, k)), rt)
+        Qf = Q.ravel()
+        for t in range(nact):
+            i = act[t]
+            for r in range(kk):
+                Bm[i, o + r] = Qf[t * kk + r]
+    M[:, :] = np.dot(Bm, Bm.T)
+    # Jacobi scaling before Cholesky keeps the pivots in range
+    for i in range(n):
+        if not (M[i, i] > 0.0 and M[i, i] < np.inf):
+            return _SINGULAR
+        dm[i] = np.sqrt(M[i, i])
+    for i in range(n):
+        for j in range(n):
+            if not abs(M[i, j]) < np.inf:
+                return _SINGULAR
+            M[i, j] /= dm[i] * dm[j]
+    if not _chol(M, Lm, n):
+        return _NOTPD
+    return 0
+
+
+@njit(**_JIT)
+def _scaled(blk, Ri, RiT, lam, hi, rp, hh, rph, lam2, inv_lsum, inv_sqrt, W):
+    """h and the primal residual in the scaled space, and the elementwise factors of lam."""
+    for b in range(blk.shape[0]):
+        k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
+        kk = k * k
+        Rib = Ri[o:o + kk].reshape((k, k))
+        RiTb = RiT[o:o + kk].reshape((k, k))
+        _scale(Rib, RiTb, hi[o:o + kk].reshape((k, k)), hh[o:o + kk].reshape((k, k)), W, k)
+        _scale(Rib, RiTb, rp[o:o + kk].reshape((k, k)), rph[o:o + kk].reshape((k, k)), W, k)
+        for p in range(k):
+            lp = lam[lo + p]
+            lam2[o + p * k + p] = lp * lp
+            for q in range(k):
+                lq = lam[lo + q]
+                inv_lsum[o + p * k + q] = 2.0 / (lp + lq)
+                inv_sqrt[o + p * k + q] = 1.0 / np.sqrt(lp * lq)
+
+
+@njit(**_JIT)
+def _second_order(blk, Sh, Zh, rc):
+    """rc = -sym(Shat Zhat) per block (Mehrotra's second-order term)."""
+    for b in range(blk.shape[0]):
+        k, o = blk[b, 0], blk[b, 1]
+        rcb = rc[o:o + k * k].reshape((k, k))
+        _matmul(Sh[o:o + k * k].reshape((k, k)), Zh[o:o + k * k].reshape((k, k)), rcb, k)
+        for p in range(k):
+            for q in range(p, k):
+                t = -0.5 * (rcb[p, q] + rcb[q, p])
+                rcb[p, q] = t
+                rcb[q, p] = t
+
+
+@njit(**_JIT)
+def _update_scaling(blk, alpha, lam, Sh, Zh, Ri, lam_new, Ri_new, Wk, wv, cnt):
+    """The NT scaling after a step alpha, in the scaled space: lam + alpha Shat = L1 L1^T,
+    lam + alpha Zhat = L2 L2^T, and the NT scaling T of that pair composes with the current
+    one (R^-1 <- T^-1 R^-1). Halves alpha when rounding puts the step on the boundary; returns
+    the alpha taken (0 if twenty halvings did not help)."""
+    W1, W2, L1, L2, T = Wk[0], Wk[1], Wk[2], Wk[3], Wk[4]
+    for _try in range(20):
+        ok = True
+        for b in range(blk.shape[0]):
+            k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
+            for p in range(k):
+                for q in range(p + 1):
+                    W1[p, q] = alpha * Sh[o + p * k + q]
+                    W2[p, q] = alpha * Zh[o + p * k + q]
+                W1[p, p] += lam[lo + p]
+                W2[p, p] += lam[lo + p]
+            if not (_chol(W1, L1, k) and _chol(W2, L2, k)):
+                ok = False
+                break
+            nrot = _nt(L1, L2, k, wv[0], T, W1, W2, Wk[5], Wk[6], wv[1], wv[2])
+            if nrot < 0:
+                ok = False
+                break
+            cnt[0] += nrot
+            for p in range(k):
+                lam_new[lo + p] = wv[0][p]
+            _matmul(T, Ri[o:o + k * k].reshape((k, k)), Ri_new[o:o + k * k].reshape((k, k)), k)
+        if ok:
+            return alpha
+        alpha *= 0.5
+        cnt[2] += 1
+    return 0.0
+
+
+@njit(**_JIT)
+def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, ipar, hist):
     """The homogeneous self-dual embedding, start to finish (see the module docstring).
 
     mode 0: cold start; 1: warm from (y0, Z0); 2: warm from y0 with a cold dual.
-    Returns (status, iterations, y, Z, tau, kappa, <h, Z>, and the best iterate
-    y_b, Z_b, tau_b with its pres, dres, relgap).
+    Returns (status, iterations, y, Z, tau, kappa, <h, Z>, the best iterate y_b, Z_b, tau_b
+    with its pres, dres, relgap, and the warm point for the next solve: has_warm, y_w, Z_w).
+    hist[it] records pcost, pres, dres, relgap, compl, tau, kappa, a_aff, sigma, alpha and the
+    counts of Jacobi rotations, exact eigenvalue bounds and step halvings.
     """
     tol_feas, tol_dual, tol_gap, tol_compl, tol_infeas = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4]
     step, dual_start, warm_floor, warm_floor_dual, warm_gap = fpar[5], fpar[6], fpar[7], fpar[8], fpar[9]
+    warm_centre = fpar[10]
     max_iter, stall = ipar[0], ipar[1]
     nb = blk.shape[0]
     n = c.size
@@ -780,25 +1061,14 @@ def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode
     kmax = 1
     for b in range(nb):
         kmax = max(kmax, blk[b, 0])
-    # workspace (allocated once per solve)
-    X = np.empty((kmax, kmax))
-    L1 = np.empty((kmax, kmax))
-    L2 = np.empty((kmax, kmax))
-    W1 = np.empty((kmax, kmax))
-    W2 = np.empty((kmax, kmax))
-    W3 = np.empty((kmax, kmax))
-    W4 = np.empty((kmax, kmax))
-    Tn = np.empty((kmax, kmax))
-    dk = np.empty(kmax)
-    ek = np.empty(kmax)
-    vk = np.empty(kmax)
-    wk = np.empty(kmax)
-    lamk = np.empty(kmax)
+    # workspace, allocated once per solve
+    Wk = np.empty((8, kmax, kmax))
+    wv = np.empty((4, kmax))
     Bm = np.zeros((n, N))
     RiT = np.zeros(N)
     ybuf = np.empty(n * kmax * kmax)
     act = np.empty(n, dtype=np.int64)
-    cnt = np.zeros(3, dtype=np.int64)     # diagnostics: Jacobi rotations, eigmin calls, halvings
+    cnt = np.zeros(3, dtype=np.int64)
     M = np.empty((n, n))
     Lm = np.zeros((n, n))
     dm = np.empty(n)
@@ -817,63 +1087,16 @@ def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode
     cscale = 1.0
     for i in range(n):
         cscale = max(cscale, abs(c[i]))
-
-    # ---------------------------------------------------------------- start point
     y = np.empty(n)
     S = np.empty(N)
     Z = np.empty(N)
-    tmpN = np.empty(N)
-    if mode == 0:
-        y[:] = -np.dot(Gpinv, hi)
-        _gmul(gptr, gcol, gval, y, S)
-        smax = 1.0
-        lmin = np.inf
-        for j in range(N):
-            S[j] += hi[j]
-            smax = max(smax, abs(S[j]))
-        for b in range(nb):
-            k, o = blk[b, 0], blk[b, 1]
-            Sb = S[o:o + k * k].reshape((k, k))
-            lmin = min(lmin, _eigmin(Sb, W1, dk, ek, vk, wk, k))
-        # CVXOPT's initial-point rule: if S is not comfortably PD, add (1 - lambda_min) I
-        if lmin <= 1e-8 * smax:
-            for j in range(N):
-                S[j] += (1.0 - lmin) * eye[j]
-        for j in range(N):
-            Z[j] = dual_start * eye[j]
-        tau, kappa = 1.0, 1.0
-    else:
-        y[:] = y0
-        _gmul(gptr, gcol, gval, y, S)
-        for j in range(N):
-            S[j] += hi[j]
-        for b in range(nb):
-            k, o = blk[b, 0], blk[b, 1]
-            _floor_block(S[o:o + k * k].reshape((k, k)), warm_floor, W1, dk, ek, k)
-        if mode == 1:
-            Z[:] = Z0
-            for b in range(nb):
-                k, o = blk[b, 0], blk[b, 1]
-                _floor_block(Z[o:o + k * k].reshape((k, k)), warm_floor_dual, W1, dk, ek, k)
-        else:
-            for j in range(N):
-                Z[j] = dual_start * eye[j]
-        tau = 1.0
+    tau, kappa = _start(blk, nu, Gd, hi, Gpinv, y0, Z0, mode, dual_start, warm_floor,
+                        warm_floor_dual, eye, y, S, Z, Wk, wv)
+    if not _init_scaling(blk, S, Z, lam, Ri, Wk, wv, warm_centre if mode > 0 else 0.0):
+        return (_NOTINTERIOR, 0, y, Z, tau, kappa, 0.0, y, Z, tau, np.inf, np.inf, np.inf, False, y, Z)
+    if mode > 0 and warm_centre > 0:
         kappa = max(np.dot(S, Z) / nu, 1e-12)
-    # initial NT scaling
-    for b in range(nb):
-        k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
-        ok = _chol(S[o:o + k * k].reshape((k, k)), L1, k) and _chol(Z[o:o + k * k].reshape((k, k)), L2, k)
-        if ok:
-            ok = _nt(L1, L2, k, lamk, Tn, W1, W2, W3, W4, dk, ek) >= 0
-        if not ok:
-            return (_NOTINTERIOR, 0, y, Z, tau, kappa, 0.0, y, Z, tau, np.inf, np.inf, np.inf, False, y, Z)
-        for p in range(k):
-            lam[lo + p] = lamk[p]
-            for q in range(k):
-                Ri[o + p * k + q] = Tn[p, q]
 
-    # ---------------------------------------------------------------- iteration
     rp = np.empty(N)
     GtZ = np.empty(n)
     rd = np.empty(n)
@@ -882,7 +1105,6 @@ def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode
     lam2 = np.zeros(N)
     inv_lsum = np.zeros(N)
     inv_sqrt = np.zeros(N)
-    g_ = np.empty(n)
     cmg = np.empty(n)
     v = np.empty(n)
     tmpn = np.empty(n)
@@ -899,7 +1121,7 @@ def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode
     r1 = np.empty(n)
     r2 = np.empty(N)
     r2h = np.empty(N)
-    dS = np.empty(N)
+    dZ = np.empty(N)
     yb = y.copy()
     Zb = Z.copy()
     yw = np.zeros(n)
@@ -913,14 +1135,14 @@ def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode
     it = 0
     while True:
         # ------------------------------------------------------ residuals, stopping
-        _gmul(gptr, gcol, gval, y, rp)
+        rp[:] = np.dot(Gd, y)
         pr_inf = 0.0          # ||S - G y||_inf, for the dual infeasibility test
         pres = 0.0
         for j in range(N):
             pr_inf = max(pr_inf, abs(S[j] - rp[j]))
             rp[j] = S[j] - rp[j] - hi[j] * tau
             pres = max(pres, abs(rp[j]))
-        _gtmul(gptr, gcol, gval, Z, GtZ)
+        GtZ[:] = np.dot(GdT, Z)
         dres = 0.0
         gz_inf = 0.0
         for i in range(n):
@@ -974,79 +1196,16 @@ def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode
         if it == max_iter:
             break
 
-        # ------------------------------------------------------ Schur complement
-        # P_i = R^-1 F_i R^-T per block: Y_i = R^-1 F_i from the sparse F_i (one axpy per
-        # nonzero), then [Y_i] R^-T for all unknowns active on the block in one BLAS call;
-        # B = [vec P_i] (n x N), M = B B^T by BLAS
-        for b in range(nb):
-            k, o = blk[b, 0], blk[b, 1]
-            kk = k * k
-            rt = RiT[o:o + kk].reshape((k, k))
-            for p in range(k):
-                for q in range(k):
-                    rt[p, q] = Ri[o + q * k + p]
-            nact = 0
-            for i in range(n):
-                s0, s1 = fptr[b * n + i], fptr[b * n + i + 1]
-                if s0 == s1:
-                    continue
-                act[nact] = i
-                base = nact * kk
-                for r in range(base, base + kk):
-                    ybuf[r] = 0.0
-                for jj in range(s0, s1):
-                    a_, c_, val = fa[jj], fc[jj], fv[jj]
-                    for p in range(k):
-                        ybuf[base + p * k + c_] += val * rt[a_, p]
-                nact += 1
-            if nact == 0:
-                continue
-            Q = np.dot(ybuf[:nact * kk].reshape((nact * k, k)), rt)
-            Qf = Q.ravel()
-            for t in range(nact):
-                i = act[t]
-                for r in range(kk):
-                    Bm[i, o + r] = Qf[t * kk + r]
-        M[:, :] = np.dot(Bm, Bm.T)
-        # Jacobi scaling before Cholesky keeps the pivots in range
-        okm = True
-        for i in range(n):
-            if not (M[i, i] > 0.0 and M[i, i] < np.inf):
-                okm = False
-            dm[i] = np.sqrt(M[i, i])
-        if okm:
-            for i in range(n):
-                for j in range(n):
-                    if not abs(M[i, j]) < np.inf:
-                        okm = False
-        if not okm:
-            status = _SINGULAR
+        # ------------------------------------------------------ Schur complement, scaling
+        code = _schur(blk, fptr, fa, fc, fv, Ri, RiT, ybuf, act, Bm, M, Lm, dm)
+        if code != 0:
+            status = code
             break
+        _scaled(blk, Ri, RiT, lam, hi, rp, hh, rph, lam2, inv_lsum, inv_sqrt, Wk[0])
+        cmg[:] = np.dot(Bm, hh)                 # g = B h_scaled
         for i in range(n):
-            for j in range(n):
-                M[i, j] /= dm[i] * dm[j]
-        if not _chol(M, Lm, n):
-            status = _NOTPD
-            break
-
-        # ------------------------------------------------------ scaled quantities
-        for b in range(nb):
-            k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
-            Rib = Ri[o:o + k * k].reshape((k, k))
-            RiTb = RiT[o:o + k * k].reshape((k, k))
-            _scale(Rib, RiTb, hi[o:o + k * k].reshape((k, k)), hh[o:o + k * k].reshape((k, k)), W1, k)
-            _scale(Rib, RiTb, rp[o:o + k * k].reshape((k, k)), rph[o:o + k * k].reshape((k, k)), W1, k)
-            for p in range(k):
-                lp = lam[lo + p]
-                lam2[o + p * k + p] = lp * lp
-                for q in range(k):
-                    lq = lam[lo + q]
-                    inv_lsum[o + p * k + q] = 2.0 / (lp + lq)
-                    inv_sqrt[o + p * k + q] = 1.0 / np.sqrt(lp * lq)
-        g_[:] = np.dot(Bm, hh)
-        for i in range(n):
-            cmg[i] = c[i] - g_[i]
-            tmpn[i] = g_[i] + c[i]
+            tmpn[i] = cmg[i] + c[i]
+            cmg[i] = c[i] - cmg[i]
         _cho_solve(Lm, dm, tmpn, v, n)
         den = np.dot(cmg, v) + np.dot(hh, hh) + kappa / tau
 
@@ -1058,8 +1217,7 @@ def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode
             rc[j] = -lam2[j]
         dtau, dkap = _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, -rg,
                                 rc, -tau * kappa, D, Dr, tmpn, u, dy, Sh, Zh)
-        a_aff = _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa, 1.0,
-                             X, L1, W1, dk, ek, vk, wk, cnt)
+        a_aff = _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa, 1.0, Wk, wv, cnt)
         # a_aff rounded down to a multiple of 1/8 (what the 3-step bisection of the numpy
         # version gave): the stronger centring took fewer iterations on warm closed loops
         a_aff = np.floor(a_aff * 8.0) / 8.0
@@ -1067,15 +1225,7 @@ def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode
 
         # ------------------------------------------------------ corrector
         # residuals reduced by (1 - sigma), centring sigma mu, second-order term sym(Sh Zh)
-        for b in range(nb):
-            k, o = blk[b, 0], blk[b, 1]
-            rcb = rc[o:o + k * k].reshape((k, k))
-            _matmul(Sh[o:o + k * k].reshape((k, k)), Zh[o:o + k * k].reshape((k, k)), rcb, k)
-            for p in range(k):
-                for q in range(p, k):
-                    t = -0.5 * (rcb[p, q] + rcb[q, p])
-                    rcb[p, q] = t
-                    rcb[q, p] = t
+        _second_order(blk, Sh, Zh, rc)
         for j in range(N):
             rc[j] += -lam2[j] + sigma * mu * eye[j]
         rt = -tau * kappa + sigma * mu - dtau * dkap
@@ -1089,7 +1239,7 @@ def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode
         dtau, dkap = _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, r3,
                                 rc, rt, D, Dr, tmpn, u, dy, Sh, Zh)
         alpha = min(1.0, step * _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa,
-                                             1.0 / step, X, L1, W1, dk, ek, vk, wk, cnt))
+                                             1.0 / step, Wk, wv, cnt))
         if alpha < 0.5 * a_aff:
             # the second-order term can block the step far from the central path (seen on
             # warm starts: alpha ~ 0.01 against a_aff ~ 0.6); then try the direction without it
@@ -1098,7 +1248,7 @@ def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode
             dtau2, dkap2 = _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h,
                                       r3, rc, -tau * kappa + sigma * mu, D, Dr, tmpn, u, dy2, Sh2, Zh2)
             a2 = min(1.0, step * _step_length(blk, Sh2, Zh2, inv_sqrt, dtau2, dkap2, tau, kappa,
-                                              1.0 / step, X, L1, W1, dk, ek, vk, wk, cnt))
+                                              1.0 / step, Wk, wv, cnt))
             if a2 > alpha:
                 alpha, dtau, dkap = a2, dtau2, dkap2
                 dy[:] = dy2
@@ -1108,51 +1258,24 @@ def _hsd(blk, nu, gptr, gcol, gval, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode
         hist[it, 8] = sigma
         hist[it, 9] = alpha
 
-        # ------------------------------------------------------ scaling update
-        # in the scaled space: lam + alpha Shat = L1 L1^T, lam + alpha Zhat = L2 L2^T; the NT
-        # scaling of that pair composes with the current one (R^-1 <- T^-1 R^-1)
-        done = False
-        for _try in range(20):
-            ok = True
-            for b in range(nb):
-                k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
-                for p in range(k):
-                    for q in range(p + 1):
-                        W1[p, q] = alpha * Sh[o + p * k + q]
-                        W2[p, q] = alpha * Zh[o + p * k + q]
-                    W1[p, p] += lam[lo + p]
-                    W2[p, p] += lam[lo + p]
-                if not (_chol(W1, L1, k) and _chol(W2, L2, k)):
-                    ok = False
-                    break
-                nrot = _nt(L1, L2, k, lamk, Tn, W1, W2, W3, W4, dk, ek)
-                if nrot < 0:
-                    ok = False
-                    break
-                cnt[0] += nrot
-                for p in range(k):
-                    lam_new[lo + p] = lamk[p]
-                _matmul(Tn, Ri[o:o + k * k].reshape((k, k)), Ri_new[o:o + k * k].reshape((k, k)), k)
-            if ok:
-                done = True
-                break
-            alpha *= 0.5                 # rounding put the step on the boundary
-            cnt[2] += 1
-        if not done or alpha < 1e-10:
+        # ------------------------------------------------------ scaling update, step
+        alpha = _update_scaling(blk, alpha, lam, Sh, Zh, Ri, lam_new, Ri_new, Wk, wv, cnt)
+        if alpha < 1e-10:
             status = _SMALLSTEP
             break
         # dS from the linearised primal equation itself (dS = G dy + h dtau + r2, exact in the
         # original coordinates) rather than as R Shat R^T: the primal residual then falls by
         # exactly 1 - alpha (1 - sigma) per step instead of drifting up near the optimum
-        _gmul(gptr, gcol, gval, dy, dS)
+        rp[:] = np.dot(Gd, dy)
         for j in range(N):
-            S[j] += alpha * (dS[j] + hi[j] * dtau + r2[j])
+            S[j] += alpha * (rp[j] + hi[j] * dtau + r2[j])
         for b in range(nb):
             k, o = blk[b, 0], blk[b, 1]
-            _unscale(Ri[o:o + k * k].reshape((k, k)), RiT[o:o + k * k].reshape((k, k)), Zh[o:o + k * k].reshape((k, k)),
-                     tmpN[o:o + k * k].reshape((k, k)), W1, k)
+            kk = k * k
+            _unscale(Ri[o:o + kk].reshape((k, k)), RiT[o:o + kk].reshape((k, k)),
+                     Zh[o:o + kk].reshape((k, k)), dZ[o:o + kk].reshape((k, k)), Wk[0], k)
         for j in range(N):
-            Z[j] += alpha * tmpN[j]
+            Z[j] += alpha * dZ[j]
         for i in range(n):
             y[i] += alpha * dy[i]
         tau += alpha * dtau
