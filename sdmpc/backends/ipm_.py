@@ -103,6 +103,7 @@ class _Data:
     fpar: np.ndarray         # the float options in _FLOAT_OPTIONS order
     ipar: np.ndarray         # max_iter, stall
     opts: dict
+    ws: np.ndarray           # the kernel's workspace: one solve at a time per backend instance
 
 
 class IpmBackend(Backend):
@@ -177,7 +178,8 @@ class IpmBackend(Backend):
                      c=as_f(form.c), nu=loff, G=Gd, GT=np.ascontiguousarray(Gd.T),
                      G_pinv=np.ascontiguousarray(np.linalg.pinv(Gd)),
                      fpar=as_f([opts[k] for k in _FLOAT_OPTIONS]),
-                     ipar=as_i([opts["max_iter"], opts["stall"]]), opts=opts)
+                     ipar=as_i([opts["max_iter"], opts["stall"]]), opts=opts,
+                     ws=np.zeros(_ws_size(n, Gd.shape[0], loff, max(b[0] for b in blk))))
 
     # ------------------------------------------------------------------ solve
     def _run(self, data, form, h):
@@ -217,7 +219,7 @@ def _solve_hsd(data, h, warm):
     hist = np.full((data.opts["max_iter"] + 1, 13), np.nan)
     (code, it, y, Zi, tau, kappa, hz, yb, Zb, taub, pres, dres, relgap, has_warm, yw, Zw) = _hsd(
         data.blk, data.nu, data.G, data.GT, data.fptr, data.fa, data.fc, data.fv,
-        data.c, hi, data.G_pinv, y0, Z0, mode, data.fpar, data.ipar, hist)
+        data.c, hi, data.G_pinv, y0, Z0, mode, data.fpar, data.ipar, hist, data.ws)
     status = _STATUS[code]
     info = {"warm": mode > 0}
     if data.opts["verbose"]:
@@ -247,7 +249,7 @@ def _solve_hsd(data, h, warm):
     if has_warm:
         Zws = np.empty(N)
         Zws[data.perm] = Zw
-        info["warm_point"] = (yw, Zws)
+        info["warm_point"] = (yw.copy(), Zws)
     return RawResult(y=yb / taub, Z=Zs, outcome=outcome, solver_status=status, iterations=it, info=info)
 
 
@@ -675,11 +677,19 @@ def _sturm(d, e, k, top):
 
 @njit(**_JIT)
 def _floor_block(X, rel, Wk, wv, k):
-    """X (k x k, symmetric) with its eigenvalues raised to >= rel * max(1, max |eigenvalue|);
-    the eigen-decomposition only when the bounds show that a floor applies."""
+    """X (k x k, symmetric) with its eigenvalues raised to >= rel * max(1, max |eigenvalue|).
+
+    From the extreme eigenvalues first: nothing to do when the smallest is above the floor; a
+    shift of the diagonal when it is above -floor (the large eigenvalues then move by less than
+    2 floor, the same result to that accuracy); the eigen-decomposition only below that.
+    """
     lmin, lmax = _eig_bounds(X, Wk[0], wv[0], wv[1], wv[2], wv[3], k)
     top = max(1.0, max(abs(lmin), abs(lmax)))
     if lmin >= rel * top:
+        return
+    if lmin >= -rel * top:
+        for p in range(k):
+            X[p, p] += rel * top - lmin
         return
     V, d = Wk[1], wv[0]
     _eig(X, V, d, wv[1], k)
@@ -983,13 +993,15 @@ def _scaled(blk, Ri, RiT, lam, hi, rp, hh, rph, lam2, inv_lsum, inv_sqrt, W):
         RiTb = RiT[o:o + kk].reshape((k, k))
         _scale(Rib, RiTb, hi[o:o + kk].reshape((k, k)), hh[o:o + kk].reshape((k, k)), W, k)
         _scale(Rib, RiTb, rp[o:o + kk].reshape((k, k)), rph[o:o + kk].reshape((k, k)), W, k)
+        isq = W[1]                          # lam^-1/2 (W is kmax x kmax scratch)
+        for p in range(k):
+            isq[p] = 1.0 / np.sqrt(lam[lo + p])
         for p in range(k):
             lp = lam[lo + p]
             lam2[o + p * k + p] = lp * lp
             for q in range(k):
-                lq = lam[lo + q]
-                inv_lsum[o + p * k + q] = 2.0 / (lp + lq)
-                inv_sqrt[o + p * k + q] = 1.0 / np.sqrt(lp * lq)
+                inv_lsum[o + p * k + q] = 2.0 / (lp + lam[lo + q])
+                inv_sqrt[o + p * k + q] = isq[p] * isq[q]
 
 
 @njit(**_JIT)
@@ -1041,15 +1053,21 @@ def _update_scaling(blk, alpha, lam, Sh, Zh, Ri, lam_new, Ri_new, Wk, wv, cnt):
     return 0.0
 
 
+def _ws_size(n, N, nu, kmax):
+    """Length of the float workspace of :func:`_hsd` (carved there in the same order)."""
+    return 8 * kmax * kmax + 4 * kmax + n * N + n * kmax * kmax + 2 * n * n + 2 * nu + 13 * n + 24 * N
+
+
 @njit(**_JIT)
-def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, ipar, hist):
+def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, ipar, hist, ws):
     """The homogeneous self-dual embedding, start to finish (see the module docstring).
 
     mode 0: cold start; 1: warm from (y0, Z0); 2: warm from y0 with a cold dual.
     Returns (status, iterations, y, Z, tau, kappa, <h, Z>, the best iterate y_b, Z_b, tau_b
     with its pres, dres, relgap, and the warm point for the next solve: has_warm, y_w, Z_w).
     hist[it] records pcost, pres, dres, relgap, compl, tau, kappa, a_aff, sigma, alpha and the
-    counts of Jacobi rotations, exact eigenvalue bounds and step halvings.
+    counts of Jacobi rotations, exact eigenvalue bounds and step halvings. ws: the workspace
+    (:func:`_ws_size`); the arrays returned are views into it.
     """
     tol_feas, tol_dual, tol_gap, tol_compl, tol_infeas = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4]
     step, dual_start, warm_floor, warm_floor_dual, warm_gap = fpar[5], fpar[6], fpar[7], fpar[8], fpar[9]
@@ -1061,22 +1079,36 @@ def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
     kmax = 1
     for b in range(nb):
         kmax = max(kmax, blk[b, 0])
-    # workspace, allocated once per solve
-    Wk = np.empty((8, kmax, kmax))
-    wv = np.empty((4, kmax))
-    Bm = np.zeros((n, N))
-    RiT = np.zeros(N)
-    ybuf = np.empty(n * kmax * kmax)
+    # workspace: views into ws (allocated once per form by _prepare, see _ws_size): inactive
+    # entries of Bm and the off-diagonal entries of lam2 and eye stay zero from its allocation
+    o_ = 0
+    Wk = ws[o_:o_ + 8 * kmax * kmax].reshape((8, kmax, kmax))
+    o_ += 8 * kmax * kmax
+    wv = ws[o_:o_ + 4 * kmax].reshape((4, kmax))
+    o_ += 4 * kmax
+    Bm = ws[o_:o_ + n * N].reshape((n, N))
+    o_ += n * N
+    ybuf = ws[o_:o_ + n * kmax * kmax]
+    o_ += n * kmax * kmax
+    M = ws[o_:o_ + n * n].reshape((n, n))
+    o_ += n * n
+    Lm = ws[o_:o_ + n * n].reshape((n, n))
+    o_ += n * n
+    lam = ws[o_:o_ + nu]
+    o_ += nu
+    lam_new = ws[o_:o_ + nu]
+    o_ += nu
+    vn = ws[o_:o_ + 13 * n].reshape((13, n))
+    o_ += 13 * n
+    vN = ws[o_:o_ + 24 * N].reshape((24, N))
+    o_ += 24 * N
+    dm, y, yb, yw, GtZ, rd, cmg, v, tmpn, u, dy, dy2, r1 = (vn[0], vn[1], vn[2], vn[3], vn[4], vn[5],
+                                                           vn[6], vn[7], vn[8], vn[9], vn[10], vn[11], vn[12])
+    RiT, Ri, Ri_new, eye, S, Z, Zb, Zw = vN[0], vN[1], vN[2], vN[3], vN[4], vN[5], vN[6], vN[7]
+    rp, hh, rph, lam2, inv_lsum, inv_sqrt, D, Dr = vN[8], vN[9], vN[10], vN[11], vN[12], vN[13], vN[14], vN[15]
+    Sh, Zh, Sh2, Zh2, rc, r2, r2h, dZ = vN[16], vN[17], vN[18], vN[19], vN[20], vN[21], vN[22], vN[23]
     act = np.empty(n, dtype=np.int64)
     cnt = np.zeros(3, dtype=np.int64)
-    M = np.empty((n, n))
-    Lm = np.zeros((n, n))
-    dm = np.empty(n)
-    Ri = np.zeros(N)
-    Ri_new = np.zeros(N)
-    lam = np.empty(nu)
-    lam_new = np.empty(nu)
-    eye = np.zeros(N)
     for b in range(nb):
         k, o = blk[b, 0], blk[b, 1]
         for p in range(k):
@@ -1087,9 +1119,6 @@ def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
     cscale = 1.0
     for i in range(n):
         cscale = max(cscale, abs(c[i]))
-    y = np.empty(n)
-    S = np.empty(N)
-    Z = np.empty(N)
     tau, kappa = _start(blk, nu, Gd, hi, Gpinv, y0, Z0, mode, dual_start, warm_floor,
                         warm_floor_dual, eye, y, S, Z, Wk, wv)
     if not _init_scaling(blk, S, Z, lam, Ri, Wk, wv, warm_centre if mode > 0 else 0.0):
@@ -1097,35 +1126,8 @@ def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
     if mode > 0 and warm_centre > 0:
         kappa = max(np.dot(S, Z) / nu, 1e-12)
 
-    rp = np.empty(N)
-    GtZ = np.empty(n)
-    rd = np.empty(n)
-    hh = np.empty(N)
-    rph = np.empty(N)
-    lam2 = np.zeros(N)
-    inv_lsum = np.zeros(N)
-    inv_sqrt = np.zeros(N)
-    cmg = np.empty(n)
-    v = np.empty(n)
-    tmpn = np.empty(n)
-    u = np.empty(n)
-    D = np.empty(N)
-    Dr = np.empty(N)
-    dy = np.empty(n)
-    Sh = np.empty(N)
-    Zh = np.empty(N)
-    dy2 = np.empty(n)
-    Sh2 = np.empty(N)
-    Zh2 = np.empty(N)
-    rc = np.empty(N)
-    r1 = np.empty(n)
-    r2 = np.empty(N)
-    r2h = np.empty(N)
-    dZ = np.empty(N)
-    yb = y.copy()
-    Zb = Z.copy()
-    yw = np.zeros(n)
-    Zw = np.zeros(N)
+    yb[:] = y
+    Zb[:] = Z
     has_warm = False
     taub, pres_b, dres_b, relgap_b = tau, np.inf, np.inf, np.inf
     best_merit = np.inf
