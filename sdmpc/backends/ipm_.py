@@ -934,39 +934,44 @@ def _schur(blk, fptr, fa, fc, fv, Ri, RiT, ybuf, act, Bm, M, Lm, dm):
     """Bm = [vec P_i] (n x N), P_i = R^-1 F_i R^-T, and the Jacobi-scaled Cholesky factor
     (Lm, dm) of M = Bm Bm^T. Returns 0, or _SINGULAR / _NOTPD.
 
-    Per block: Y_i = R^-1 F_i from the sparse F_i (one axpy per nonzero), then [Y_i] R^-T for
-    all unknowns active on the block in one BLAS call; M = Bm Bm^T by BLAS.
+    Per block: Y = [F_i R^-T] for the unknowns active on the block, accumulated from the
+    sparse F_i along contiguous rows of R^-T, then P_i = R^-1 (F_i R^-T) for all of them in one
+    BLAS call; M = Bm Bm^T by BLAS.
     """
     n = M.shape[0]
     for b in range(blk.shape[0]):
         k, o = blk[b, 0], blk[b, 1]
         kk = k * k
+        Rib = Ri[o:o + kk].reshape((k, k))
         rt = RiT[o:o + kk].reshape((k, k))
         for p in range(k):
             for q in range(k):
-                rt[p, q] = Ri[o + q * k + p]
+                rt[p, q] = Rib[q, p]
         nact = 0
         for i in range(n):
-            s0, s1 = fptr[b * n + i], fptr[b * n + i + 1]
-            if s0 == s1:
-                continue
-            act[nact] = i
-            base = nact * kk
-            for r in range(base, base + kk):
-                ybuf[r] = 0.0
-            for jj in range(s0, s1):
-                a_, c_, val = fa[jj], fc[jj], fv[jj]
-                for p in range(k):
-                    ybuf[base + p * k + c_] += val * rt[a_, p]
-            nact += 1
+            if fptr[b * n + i] != fptr[b * n + i + 1]:
+                act[nact] = i
+                nact += 1
         if nact == 0:
             continue
-        Q = np.dot(ybuf[:nact * kk].reshape((nact * k, k)), rt)
-        Qf = Q.ravel()
+        w = nact * k
+        Y = ybuf[:k * w].reshape((k, w))        # Y[c, t k + p] = (F_t R^-T)[c, p]
+        for c_ in range(k):
+            for r in range(w):
+                Y[c_, r] = 0.0
         for t in range(nact):
             i = act[t]
-            for r in range(kk):
-                Bm[i, o + r] = Qf[t * kk + r]
+            base = t * k
+            for jj in range(fptr[b * n + i], fptr[b * n + i + 1]):
+                a_, c_, val = fa[jj], fc[jj], fv[jj]
+                for p in range(k):
+                    Y[c_, base + p] += val * rt[a_, p]
+        Q = np.dot(Rib, Y)                        # Q[p, t k + q] = P_t[p, q]
+        for t in range(nact):
+            i = act[t]
+            for p in range(k):
+                for q in range(k):
+                    Bm[i, o + p * k + q] = Q[p, t * k + q]
     M[:, :] = np.dot(Bm, Bm.T)
     # Jacobi scaling before Cholesky keeps the pivots in range
     for i in range(n):
