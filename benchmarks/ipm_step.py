@@ -15,15 +15,14 @@ with ``sdmpc.sim.simulate`` and ``OnlineMPC(backend="ipm", warm_start=True)``:
 
 "solve + gain" is the step's wall time without sdmpc's numpy certificate (timed separately:
 ``certify`` on the same result); for the CVXPY rows there is no certificate. Prints medians,
-ratios, iteration counts along the loop, agreement with the pinned eps, and a profile of one
-cold ipm solve (where the time goes). Usage: ``python benchmarks/ipm_step.py [--quick]``.
+ratios, iteration counts along the loop, agreement with the pinned eps, and where the time of a
+warm ipm step goes (the compiled kernel's sections timed on a real iterate, see
+``profile_kernel``). Usage: ``python benchmarks/ipm_step.py [--quick]``.
 """
 from __future__ import annotations
 
 import argparse
-import cProfile
 import platform
-import pstats
 import time
 import warnings
 
@@ -112,20 +111,118 @@ def time_cvxpy(form, states, parametric):
     return out
 
 
-def profile_cold(form, x, top=12):
-    solver = sdmpc.backends.get("ipm").setup(form)
-    solver.solve(x)
-    pr = cProfile.Profile()
-    pr.enable()
-    for _ in range(3):
-        solver.solve(x)
-    pr.disable()
-    st = pstats.Stats(pr)
-    total = sum(v[2] for v in st.stats.values())
-    rows = sorted(((v[2], f"{k[2]} ({k[0].split('/')[-1]}:{k[1]})") for k, v in st.stats.items()), reverse=True)
-    print(f"\nprofile of 3 cold ipm solves at x0 (cProfile, own time; total {total * 1e3 / 3:.1f} ms per solve):")
-    for t, name in rows[:top]:
-        print(f"  {100 * t / total:5.1f} %  {name}")
+def _min_time(f, reps):
+    f()
+    best = np.inf
+    for _ in range(reps):
+        t = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def profile_kernel(form, states, j=6, reps=300):
+    """Where a warm on-line step's time goes (the compiled kernel has no profiler).
+
+    The warm-started solver is run along the loop to step 5; that step's solve is repeated with
+    max_iter = 1, 2 and j + 1 (minimum of ``reps`` runs each): the differences give the start
+    cost (floors and initial NT scaling) and the cost of one iteration. A solve stopped at
+    iteration j leaves that iterate in the kernel's workspace; each section function is then
+    timed on it (minimum of ``reps`` calls from Python, ~1 us of call overhead each), and the
+    Python side of a step (wrapper, then sdmpc's base class without the certificate) apart.
+    """
+    from sdmpc.backends import ipm_ as m
+
+    warm = sdmpc.backends.get("ipm").setup(form, warm_start=True)
+    for x in states[:5]:
+        warm.solve(x)
+    x = states[5]
+    theta, s = form.theta(x)
+    h = form.rhs(theta)
+    point = warm._last[id(warm._data)]
+    full_its = warm.solve(x).iterations
+    warm._last[id(warm._data)] = point
+
+    def kernel(max_iter):
+        data = sdmpc.backends.get("ipm").setup(form, max_iter=max_iter)._data
+        hi = h[data.perm].copy()
+        z0 = np.asarray(point[1])[data.perm].copy()
+        hist = np.zeros((max_iter + 1, 13))
+        run = lambda: m._hsd(data.blk, data.nu, data.G, data.GT, data.fptr, data.fa, data.fc,  # noqa: E731
+                             data.fv, data.c, hi, data.G_pinv, point[0], z0, 1, data.fpar, data.ipar,
+                             hist, data.ws)
+        return data, hi, run
+
+    t1 = _min_time(kernel(1)[2], reps)
+    t2 = _min_time(kernel(2)[2], reps)
+    data, hi, run = kernel(j + 1)
+    tj = _min_time(run, reps)
+    it_cost = (tj - t1) / j
+    start = t1 - it_cost
+    data, hi, run = kernel(j)
+    out = run()
+    tau, kappa = out[4], out[5]
+    w = m._workspace_views(data)
+    blk, n = data.blk, data.c.size
+    act, cnt = np.empty(n, dtype=np.int64), np.zeros(3, dtype=np.int64)
+    Wk, wv = w["Wk"], w["wv"]
+    sec = {}
+    sec["Schur complement (P_i, B B^T, Cholesky)"] = _min_time(lambda: m._schur(
+        blk, data.fptr, data.fa, data.fc, data.fv, w["Ri"], w["RiT"], w["ybuf"], act, w["Bm"], w["M"],
+        w["Lm"], w["dm"]), reps)
+    sec["scaled h and residual, lam factors"] = _min_time(lambda: m._scaled(
+        blk, w["Ri"], w["RiT"], w["lam"], hi, w["rp"], w["hh"], w["rph"], w["lam2"], w["inv_lsum"],
+        w["inv_sqrt"], Wk[0]), reps)
+    c = data.c
+    w["cmg"][:] = w["Bm"] @ w["hh"]
+    w["tmpn"][:] = w["cmg"] + c
+    w["cmg"][:] = c - w["cmg"]
+    m._cho_solve(w["Lm"], w["dm"], w["tmpn"], w["v"], n)
+    den = w["cmg"] @ w["v"] + w["hh"] @ w["hh"] + kappa / tau
+    w["r1"][:] = -w["rd"]
+    w["r2h"][:] = -w["rph"]
+    w["rc"][:] = -w["lam2"]
+
+    def lin():
+        return m._lin_solve(w["Bm"], w["Lm"], w["dm"], w["hh"], w["cmg"], w["v"], den, w["inv_lsum"], tau,
+                            kappa, w["r1"], w["r2h"], 0.0, w["rc"], -tau * kappa, w["D"], w["Dr"], w["tmpn"],
+                            w["u"], w["dy"], w["Sh"], w["Zh"])
+
+    sec["Newton solves (2 per iteration)"] = 2 * _min_time(lin, reps)
+    dtau, dkap = lin()
+    step = data.opts["step"]
+    sec["step lengths (affine + corrected)"] = sum(_min_time(lambda: m._step_length(
+        blk, w["Sh"], w["Zh"], w["inv_sqrt"], dtau, dkap, tau, kappa, cap, Wk, wv, cnt), reps) for cap in (1.0, 1 / step))
+    a = m._step_length(blk, w["Sh"], w["Zh"], w["inv_sqrt"], dtau, dkap, tau, kappa, 1.0, Wk, wv, cnt)
+    sec["second-order term"] = _min_time(lambda: m._second_order(blk, w["Sh"], w["Zh"], w["rc"]), reps)
+    sec["NT scaling update (eig + Jacobi per block)"] = _min_time(lambda: m._update_scaling(
+        blk, min(1.0, step * a), w["lam"], w["Sh"], w["Zh"], w["Ri"], w["lam_new"], w["Ri_new"], Wk, wv, cnt), reps)
+    ipm = sdmpc.backends.get("ipm")
+    solver = ipm.setup(form, warm_start=True)
+    solver._last[id(solver._data)] = point
+    raw = m._solve_hsd(solver._data, h, point)
+    real = m._hsd
+    m._hsd = lambda *args: out          # the Python side alone: wrapper and base class
+    try:
+        t_wrap = _min_time(lambda: m._solve_hsd(data, h, point), reps)
+        t_solve = _min_time(lambda: solver.solve(x), reps // 3)
+    finally:
+        m._hsd = real
+    from sdmpc.solution import make_solution
+    cand = make_solution(form, raw, h, s, x, "ipm")
+    t_cert = _min_time(lambda: certify(form, cand.y, h, cand.Z), reps // 3)
+    print(f"\nwhere a warm step's time goes (CSTR state 5 of the loop, {full_its} iterations; minimum of "
+          f"{reps} runs):")
+    print(f"  kernel start (floors, initial NT scaling): {start * 1e6:6.0f} us; one iteration: {it_cost * 1e6:5.0f} us "
+          f"(iteration 1 alone {(t2 - t1) * 1e6:.0f} us)")
+    tot = sum(sec.values())
+    for name, t in sec.items():
+        print(f"    {name:45s} {t * 1e6:6.1f} us  {100 * t / it_cost:5.1f} %")
+    print(f"    {'rest (residuals, stopping, step, copies)':45s} {(it_cost - tot) * 1e6:6.1f} us  "
+          f"{100 * (it_cost - tot) / it_cost:5.1f} %")
+    print(f"  Python per step: ipm wrapper {t_wrap * 1e6:.0f} us; Backend.solve around the kernel "
+          f"{(t_solve - t_cert) * 1e6:.0f} us without the certificate ({t_cert * 1e6:.0f} us)")
+    print(f"  estimated step: {(start + full_its * it_cost + t_solve - t_cert) * 1e3:.2f} ms")
 
 
 def main(argv=None):
@@ -189,7 +286,7 @@ def main(argv=None):
     # first solve from the full form's last solution)
     print(f"  warm steps: median {np.median(warm):.1f}, max {max(warm)}, {sum(i <= 12 for i in warm)} of "
           f"{len(warm)} <= 12; cold on the same states: median {np.median(cold_its):.0f}, max {max(cold_its)}")
-    profile_cold(form, ex.x0)
+    profile_kernel(form, states)
 
 
 if __name__ == "__main__":

@@ -128,6 +128,7 @@ def test_warm_start_is_used_and_certified(cstr_form):
     ({"max_iter": 0}, "max_iter must be an integer >= 1"),
     ({"tol_feas": -1.0}, "tol_feas must be a number > 0"),
     ({"step": 1.5}, r"step must be a number in \(0, 1\)"),
+    ({"warm_gap": 0.0}, "warm_gap must be a number > 0"),
 ])
 def test_bad_options(cstr_form, opts, match):
     with pytest.raises(ValueError, match=match):
@@ -177,3 +178,58 @@ def test_relaxed_form_is_warm_started_from_the_full_form(cstr_form):
     assert a.relaxed and b.relaxed and a.status == b.status == "optimal"
     assert abs(a.eps - b.eps) <= REL * b.eps
     assert a.iterations < b.iterations
+
+
+def test_warm_closed_loop_iterations(cstr):
+    """The issue's iteration target on a CSTR closed loop: with warm starts (from a centred
+    iterate of the previous step) the median warm step takes <= 12 iterations (measured 10 on
+    two seeds, 2026-12-14), every step is certified, and warm beats cold on the same states."""
+    from sdmpc.mpc import OnlineMPC
+    from sdmpc.sim import RandomVertices, UniformSampling, simulate
+
+    p = cstr.problem
+    ctrl = OnlineMPC(p, backend="ipm", warm_start=True)
+    simulate(p, ctrl, cstr.x0, t_final=0.8, sampling=UniformSampling(cstr.delta_min, p.delta_max),
+             uncertainty=RandomVertices(), seed=0)
+    recs = ctrl.records
+    assert len(recs) > 5 and all(r["status"] == "optimal" for r in recs)
+    warm_its = [r["iterations"] for r in recs[1:]]
+    assert np.median(warm_its) <= 12, warm_its
+    cold = sdmpc.backends.get("ipm").setup(sdmpc.formulate(p))
+    cold_its = [cold.solve(np.asarray(r["x"], dtype=float)).iterations for r in recs[1:]]
+    assert np.mean(warm_its) < np.mean(cold_its), (warm_its, cold_its)
+
+
+def test_compiled_linear_algebra():
+    """The kernel's own small dense routines against numpy: eigen-decomposition, extreme
+    eigenvalues and the NT scaling (Ti S Ti^T = Ti^-T Z Ti^-1 = diag(lam)), on well and badly
+    conditioned matrices of the sizes the CSTR uses."""
+    from sdmpc.backends import ipm_ as m
+
+    rng = np.random.default_rng(3)
+    for k in (1, 3, 10, 12):
+        for trial in range(6):
+            X = rng.standard_normal((k, k))
+            spread = 10.0 ** rng.uniform(-10 if trial % 2 else -2, 2, k)
+            A = X @ np.diag(spread) @ X.T
+            V, d, e = np.zeros((k, k)), np.zeros(k), np.zeros(k)
+            m._eig(A, V, d, e, k)
+            scale = np.abs(A).max()
+            assert np.abs(A @ V - V * d).max() <= 1e-13 * scale
+            assert np.abs(V.T @ V - np.eye(k)).max() <= 1e-13
+            ref = np.linalg.eigvalsh(A)
+            lo, hi = m._eig_bounds(A, np.zeros((k, k)), d, e, np.zeros(k), np.zeros(k), k)
+            assert abs(lo - ref[0]) <= 1e-11 * scale and abs(hi - ref[-1]) <= 1e-11 * scale
+            # NT scaling of (S, Z) = (A + tiny I, B): relative accuracy in the small eigenvalues
+            Y = rng.standard_normal((k, k))
+            S = A + 1e-12 * scale * np.eye(k)
+            Z = Y @ np.diag(10.0 ** rng.uniform(-6, 2, k)) @ Y.T
+            L1, L2 = np.linalg.cholesky(S), np.linalg.cholesky(Z)
+            lam, Ti = np.zeros(k), np.zeros((k, k))
+            W = [np.zeros((k, k)) for _ in range(4)]
+            assert m._nt(L1, L2, k, lam, Ti, *W, np.zeros(k), np.zeros(k)) >= 0
+            Tinv = np.linalg.inv(Ti)
+            np.testing.assert_allclose(Ti @ S @ Ti.T, np.diag(lam), rtol=0, atol=1e-9 * lam.max())
+            np.testing.assert_allclose(Tinv.T @ Z @ Tinv, np.diag(lam), rtol=0, atol=1e-9 * lam.max())
+            np.testing.assert_allclose(np.sort(lam ** 2), np.sort(np.linalg.eigvals(S @ Z).real),
+                                       rtol=1e-6, atol=1e-12 * lam.max() ** 2)

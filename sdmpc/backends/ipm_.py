@@ -76,13 +76,12 @@ DEFAULTS = {
                              # with relative gap and primal residual below warm_gap (well
                              # centred), not from its optimum (4 CSTR closed loops, median warm
                              # iterations: optimum 13, 1e-3: 12.5, 0.1: 11, 0.3: 10-11, 1: 12)
-    "warm_centre": 0.0,      # warm start: raise the scaled point's eigen-pairs to >= warm_centre * mu
     "stall": 3,              # iterations without progress before returning the best iterate
     "verbose": False,
 }
 
 _FLOAT_OPTIONS = ("tol_feas", "tol_dual", "tol_gap", "tol_compl", "tol_infeas", "step",
-                  "dual_start", "warm_floor", "warm_floor_dual", "warm_gap", "warm_centre")
+                  "dual_start", "warm_floor", "warm_floor_dual", "warm_gap")
 
 
 @dataclass
@@ -131,12 +130,6 @@ class IpmBackend(Backend):
                 opts[key] = float("nan")
             if not opts[key] > 0:
                 raise ValueError(f"{key} must be a number > 0, got {options.get(key)!r}")
-        try:
-            opts["warm_centre"] = float(opts["warm_centre"])
-        except (TypeError, ValueError):
-            opts["warm_centre"] = float("nan")
-        if not opts["warm_centre"] >= 0:
-            raise ValueError(f"warm_centre must be a number >= 0, got {options.get('warm_centre')!r}")
         try:
             opts["step"] = float(opts["step"])
         except (TypeError, ValueError):
@@ -842,15 +835,9 @@ def _start(blk, nu, Gd, hi, Gpinv, y0, Z0, mode, dual_start, warm_floor, warm_fl
 
 
 @njit(**_JIT)
-def _init_scaling(blk, S, Z, lam, Ri, Wk, wv, centre):
+def _init_scaling(blk, S, Z, lam, Ri, Wk, wv):
     """NT scaling of the start point from the Cholesky factors of S and Z; False if either
-    is not positive definite.
-
-    centre > 0 (warm starts): eigen-pairs of the scaled point with lam_i^2 < centre * mu
-    (mu = <S, Z> / nu) are raised to that level by adding R diag(delta) R^T to S and
-    R^-T diag(delta) R^-1 to Z, which keeps R the NT scaling (lam <- lam + delta): the warm
-    point's smallest products are what blocks the first steps.
-    """
+    is not positive definite."""
     L1, L2, T = Wk[0], Wk[1], Wk[2]
     for b in range(blk.shape[0]):
         k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
@@ -862,70 +849,6 @@ def _init_scaling(blk, S, Z, lam, Ri, Wk, wv, centre):
             lam[lo + p] = wv[0][p]
             for q in range(k):
                 Ri[o + p * k + q] = T[p, q]
-    if centre <= 0:
-        return True
-    mu = 0.0
-    for i in range(lam.size):
-        mu += lam[i] * lam[i]
-    thr = np.sqrt(centre * mu / lam.size)
-    Rb, tmp = Wk[3], Wk[4]
-    for b in range(blk.shape[0]):
-        k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
-        low = False
-        for p in range(k):
-            low = low or lam[lo + p] < thr
-        if not low:
-            continue
-        Rib = Ri[o:o + k * k].reshape((k, k))
-        if not _inverse(Rib, Rb, tmp, k):
-            return False
-        for i in range(k):
-            dl = max(0.0, thr - lam[lo + i])
-            if dl == 0.0:
-                continue
-            lam[lo + i] += dl
-            for p in range(k):
-                a = dl * Rb[p, i]
-                b2 = dl * Rib[i, p]
-                for q in range(k):
-                    S[o + p * k + q] += a * Rb[q, i]
-                    Z[o + p * k + q] += b2 * Rib[i, q]
-    return True
-
-
-@njit(**_JIT)
-def _inverse(A, X, W, k):
-    """X = A^-1 (k x k) by Gauss-Jordan elimination with partial pivoting on the copy W."""
-    for p in range(k):
-        for q in range(k):
-            W[p, q] = A[p, q]
-            X[p, q] = 1.0 if p == q else 0.0
-    for j in range(k):
-        piv = j
-        for i in range(j + 1, k):
-            if abs(W[i, j]) > abs(W[piv, j]):
-                piv = i
-        if W[piv, j] == 0.0:
-            return False
-        if piv != j:
-            for q in range(k):
-                t = W[j, q]
-                W[j, q] = W[piv, q]
-                W[piv, q] = t
-                t = X[j, q]
-                X[j, q] = X[piv, q]
-                X[piv, q] = t
-        f = 1.0 / W[j, j]
-        for q in range(k):
-            W[j, q] *= f
-            X[j, q] *= f
-        for i in range(k):
-            if i != j:
-                g = W[i, j]
-                if g != 0.0:
-                    for q in range(k):
-                        W[i, q] -= g * W[j, q]
-                        X[i, q] -= g * X[j, q]
     return True
 
 
@@ -1063,6 +986,27 @@ def _ws_size(n, N, nu, kmax):
     return 8 * kmax * kmax + 4 * kmax + n * N + n * kmax * kmax + 2 * n * n + 2 * nu + 13 * n + 24 * N
 
 
+def _workspace_views(data):
+    """Named views into ``data.ws`` in :func:`_hsd`'s layout (for profiling on a real iterate:
+    after a solve stopped at iteration j the workspace holds that iterate's state)."""
+    blk = data.blk
+    n, N, nu, kmax = data.c.size, data.perm.size, data.nu, int(blk[:, 0].max())
+    sizes = [("Wk", (8, kmax, kmax)), ("wv", (4, kmax)), ("Bm", (n, N)), ("ybuf", (n * kmax * kmax,)),
+             ("M", (n, n)), ("Lm", (n, n)), ("lam", (nu,)), ("lam_new", (nu,)), ("vn", (13, n)), ("vN", (24, N))]
+    out, o = {}, 0
+    for name, shape in sizes:
+        size = int(np.prod(shape))
+        out[name] = data.ws[o:o + size].reshape(shape)
+        o += size
+    assert o == data.ws.size
+    for i, name in enumerate("dm y yb yw GtZ rd cmg v tmpn u dy dy2 r1".split()):
+        out[name] = out["vn"][i]
+    for i, name in enumerate("RiT Ri Ri_new eye S Z Zb Zw rp hh rph lam2 inv_lsum inv_sqrt D Dr "
+                             "Sh Zh Sh2 Zh2 rc r2 r2h dZ".split()):
+        out[name] = out["vN"][i]
+    return out
+
+
 @njit(**_JIT)
 def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, ipar, hist, ws):
     """The homogeneous self-dual embedding, start to finish (see the module docstring).
@@ -1076,7 +1020,6 @@ def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
     """
     tol_feas, tol_dual, tol_gap, tol_compl, tol_infeas = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4]
     step, dual_start, warm_floor, warm_floor_dual, warm_gap = fpar[5], fpar[6], fpar[7], fpar[8], fpar[9]
-    warm_centre = fpar[10]
     max_iter, stall = ipar[0], ipar[1]
     nb = blk.shape[0]
     n = c.size
@@ -1126,10 +1069,8 @@ def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
         cscale = max(cscale, abs(c[i]))
     tau, kappa = _start(blk, nu, Gd, hi, Gpinv, y0, Z0, mode, dual_start, warm_floor,
                         warm_floor_dual, eye, y, S, Z, Wk, wv)
-    if not _init_scaling(blk, S, Z, lam, Ri, Wk, wv, warm_centre if mode > 0 else 0.0):
+    if not _init_scaling(blk, S, Z, lam, Ri, Wk, wv):
         return (_NOTINTERIOR, 0, y, Z, tau, kappa, 0.0, y, Z, tau, np.inf, np.inf, np.inf, False, y, Z)
-    if mode > 0 and warm_centre > 0:
-        kappa = max(np.dot(S, Z) / nu, 1e-12)
 
     yb[:] = y
     Zb[:] = Z
