@@ -14,7 +14,10 @@ with ``sdmpc.sim.simulate`` and ``OnlineMPC(backend="ipm", warm_start=True)``:
   writes the LMIs with the state as a constant pays), solved by Clarabel, plus the gain.
 
 "solve + gain" is the step's wall time without sdmpc's numpy certificate (timed separately:
-``certify`` on the same result); for the CVXPY rows there is no certificate. Prints medians,
+``certify`` on the same result); for the CVXPY rows there is no certificate. Every method solves
+each state ``--repeats`` times (default 3; warm starts from the same previous point each time)
+and keeps the minimum; all methods run on a state before the next one (interleaved), and the
+table shows the median over the states. Prints medians,
 ratios, iteration counts along the loop, agreement with the pinned eps, and where the time of a
 warm ipm step goes (the compiled kernel's sections timed on a real iterate, see
 ``profile_kernel``). Usage: ``python benchmarks/ipm_step.py [--quick]``.
@@ -58,27 +61,35 @@ def gain(form, yv):
     return np.linalg.solve(M, L.T).T
 
 
-def time_backend(solver, form, states):
-    """Per state: (solve + gain) wall time, certificate time, iterations, eps, status."""
-    out = []
+def time_backend(solver, form, states, repeats=1):
+    """Per state: (solve + gain) wall time, certificate time, iterations, eps, status.
+
+    Each state is solved ``repeats`` times and the minimum kept; a warm-started solver restarts
+    every repeat from the same previous point (its state is restored), so the repeats are the
+    same work. A generator: one result per state, so that main() can interleave the methods.
+    """
     for x in states:
-        t = time.perf_counter()
-        sol = solver.solve(x)
-        wall = time.perf_counter() - t
-        theta, _ = form.theta(x)
-        h = form.rhs(theta)
-        t = time.perf_counter()
-        if sol.y is not None:
-            f = form.relaxed if sol.relaxed else form
-            hh = h[form.relaxed_index] if sol.relaxed else h
-            Z = None if sol.Z is None else (sol.Z[form.relaxed_index] if sol.relaxed else sol.Z)
-            certify(f, sol.y, hh, Z)
-        cert = time.perf_counter() - t
-        out.append((wall - cert, cert, sol.iterations, sol.eps, sol.status))
-    return out
+        saved = dict(solver._last)
+        best, best_cert = np.inf, np.inf
+        for _ in range(repeats):
+            solver._last = dict(saved)
+            t = time.perf_counter()
+            sol = solver.solve(x)
+            wall = time.perf_counter() - t
+            theta, _ = form.theta(x)
+            h = form.rhs(theta)
+            t = time.perf_counter()
+            if sol.y is not None:
+                f = form.relaxed if sol.relaxed else form
+                hh = h[form.relaxed_index] if sol.relaxed else h
+                Z = None if sol.Z is None else (sol.Z[form.relaxed_index] if sol.relaxed else sol.Z)
+                certify(f, sol.y, hh, Z)
+            cert = time.perf_counter() - t
+            best, best_cert = min(best, wall - cert), min(best_cert, cert)
+        yield best, best_cert, sol.iterations, sol.eps, sol.status
 
 
-def time_cvxpy(form, states, parametric):
+def time_cvxpy(form, states, parametric, repeats=1):
     import cvxpy as cp
 
     opts = {k: v for k, v in CLARABEL_DEFAULTS.items() if k != "verbose"}
@@ -89,26 +100,26 @@ def time_cvxpy(form, states, parametric):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             prob.solve(solver="CLARABEL", **opts)       # compiles the DPP problem (not timed)
-    out = []
     for x in states:
         th, s = form.theta(x)
-        t = time.perf_counter()
-        if parametric:
-            theta.value = th
-        else:
-            prob, _, y = cvxpy_problem(form, th)
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                prob.solve(solver="CLARABEL", **opts)
-            K = gain(form, y.value) if y.value is not None else None
-        except cp.error.SolverError:
-            K = None
-        wall = time.perf_counter() - t
+        wall = np.inf
+        for _ in range(repeats):
+            t = time.perf_counter()
+            if parametric:
+                theta.value = th
+            else:
+                prob, _, y = cvxpy_problem(form, th)
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    prob.solve(solver="CLARABEL", **opts)
+                K = gain(form, y.value) if y.value is not None else None
+            except cp.error.SolverError:
+                K = None
+            wall = min(wall, time.perf_counter() - t)
         eps = float(prob.value) * s * s if K is not None else np.nan
         it = prob.solver_stats.num_iters if prob.solver_stats is not None else None
-        out.append((wall, 0.0, it, eps, prob.status))
-    return out
+        yield wall, 0.0, it, eps, prob.status
 
 
 def _min_time(f, reps):
@@ -216,10 +227,10 @@ def profile_kernel(form, states, j=6, reps=300):
     print(f"  kernel start (floors, initial NT scaling): {start * 1e6:6.0f} us; one iteration: {it_cost * 1e6:5.0f} us "
           f"(iteration 1 alone {(t2 - t1) * 1e6:.0f} us)")
     tot = sum(sec.values())
+    print(f"  the sections of an iteration, each timed alone on iteration {j} (their sum, {tot * 1e6:.0f} us, "
+          f"includes ~1 us of Python call per section; shares of that sum):")
     for name, t in sec.items():
-        print(f"    {name:45s} {t * 1e6:6.1f} us  {100 * t / it_cost:5.1f} %")
-    print(f"    {'rest (residuals, stopping, step, copies)':45s} {(it_cost - tot) * 1e6:6.1f} us  "
-          f"{100 * (it_cost - tot) / it_cost:5.1f} %")
+        print(f"    {name:45s} {t * 1e6:6.1f} us  {100 * t / tot:5.1f} %")
     print(f"  Python per step: ipm wrapper {t_wrap * 1e6:.0f} us; Backend.solve around the kernel "
           f"{(t_solve - t_cert) * 1e6:.0f} us without the certificate ({t_cert * 1e6:.0f} us)")
     print(f"  estimated step: {(start + full_its * it_cost + t_solve - t_cert) * 1e3:.2f} ms")
@@ -228,6 +239,9 @@ def profile_kernel(form, states, j=6, reps=300):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a shorter closed loop (smoke run)")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="solves per state and method, the minimum kept (default 3: on a shared "
+                         "machine single timings of a few ms are hit by bursts of other load)")
     args = ap.parse_args(argv)
     t_final = 0.6 if args.quick else 2.0
     ex = sdmpc.examples.cstr()
@@ -243,14 +257,21 @@ def main(argv=None):
     loop_status = [r["status"] for r in ctrl.records]
     loop_relaxed = [bool(r.get("relaxed")) for r in ctrl.records]
 
-    results = {
-        "ipm cold": time_backend(sdmpc.backends.get("ipm").setup(form), form, states),
-        "ipm warm": time_backend(sdmpc.backends.get("ipm").setup(form, warm_start=True), form, states),
-        "clarabel": time_backend(sdmpc.backends.get("clarabel").setup(form), form, states),
-        "cvxopt": time_backend(sdmpc.backends.get("cvxopt").setup(form), form, states),
-        "CVXPY-parametric": time_cvxpy(form, states, parametric=True),
-        "CVXPY-naive": time_cvxpy(form, states, parametric=False),
+    # every method on a state before the next state (interleaved: slow phases of the shared
+    # machine then hit all methods alike), each state `repeats` times, minimum kept
+    R = args.repeats
+    gens = {
+        "ipm cold": time_backend(sdmpc.backends.get("ipm").setup(form), form, states, R),
+        "ipm warm": time_backend(sdmpc.backends.get("ipm").setup(form, warm_start=True), form, states, R),
+        "clarabel": time_backend(sdmpc.backends.get("clarabel").setup(form), form, states, R),
+        "cvxopt": time_backend(sdmpc.backends.get("cvxopt").setup(form), form, states, R),
+        "CVXPY-parametric": time_cvxpy(form, states, parametric=True, repeats=R),
+        "CVXPY-naive": time_cvxpy(form, states, parametric=False, repeats=R),
     }
+    results = {k: [] for k in gens}
+    for _ in states:
+        for k, g in gens.items():
+            results[k].append(next(g))
 
     print(f"sdmpc ipm on-line step benchmark — CSTR, {len(states)} closed-loop states "
           f"(|x| from {np.linalg.norm(states[0]):.2g} to {np.linalg.norm(states[-1]):.2g}); "
@@ -278,6 +299,10 @@ def main(argv=None):
           f"CVXPY-naive / ipm warm = {med['CVXPY-naive'] / ref_warm:.1f}x; "
           f"CVXPY-parametric / ipm cold = {med['CVXPY-parametric'] / ref_cold:.1f}x, "
           f"CVXPY-naive / ipm cold = {med['CVXPY-naive'] / ref_cold:.1f}x")
+    per_state = {k: np.median([a[0] / b[0] for a, b in zip(results[k], results["ipm warm"])])
+                 for k in ("CVXPY-parametric", "CVXPY-naive")}
+    print(f"median over the states of the per-state ratio: CVXPY-parametric / ipm warm = "
+          f"{per_state['CVXPY-parametric']:.1f}x, CVXPY-naive / ipm warm = {per_state['CVXPY-naive']:.1f}x")
     cold_its = [r[2] for r in results["ipm cold"]]
     print(f"\nclosed loop OnlineMPC(ipm, warm_start=True): iterations per step {loop_its}")
     print(f"  relaxed form (no 13b) from step {loop_relaxed.index(True) if any(loop_relaxed) else '-'}; "
