@@ -34,7 +34,14 @@ RawResult. The method:
   optimum on the boundary of the cone: S = h + G y and Z are moved to the interior
   (eigenvalues floored at ``warm_floor`` / ``warm_floor_dual`` relative to each block's
   largest) and the embedding restarts there with tau = 1, kappa = <S, Z>/nu; the relaxed
-  form's first solve starts from the full form's last point. Numbers: benchmarks/README.md.
+  form's first solve starts from the full form's last point.
+
+On the CSTR closed loop of benchmarks/ipm_step.py (2026-12-14): 9 warm / 18 cold iterations,
+~0.25 ms per iteration (~40 % of it the per-block eigen-decompositions of the NT update),
+3.6 ms per warm step with sdmpc's Python around it; benchmarks/README.md has the profile. The
+first solve in a fresh environment compiles the kernel (~30 s; numba caches it in
+__pycache__). A backend instance holds its workspace (``_Data.ws``): one solve at a time per
+instance.
 
 Near the optimum the Schur complement's condition number passes 1/eps_machine and progress
 stops at relative accuracies of about 1e-9 on the CSTR; the method then returns its best
