@@ -9,7 +9,7 @@ import pytest
 
 import sdmpc
 from sdmpc.formulation import check_farkas
-from tests.test_backend_conventions import tiny_form
+from tests.test_backend_conventions import assert_hand_sdp_solution, tiny_form
 from tests.test_regression_eps import PINNED
 
 REL = 1e-5
@@ -22,24 +22,13 @@ def ipm(cstr_form):
 
 def test_registered_and_available():
     assert "ipm" in sdmpc.backends.names()
-    assert "ipm" in sdmpc.backends.available()      # numpy only: always available
+    assert "ipm" in sdmpc.backends.available()
 
 
 def test_hand_checkable_sdp():
     """The vectorisation convention (full column-major blocks) on the hand-solved SDP."""
     form = tiny_form()
-    raw = sdmpc.backends.get("ipm").setup(form).solve_conic(form.h0)
-    assert raw.outcome == "solved", raw.solver_status
-    r = 1 / np.sqrt(2)
-    assert abs(form.c @ raw.y - (2 * np.sqrt(2) - r)) < 1e-7
-    np.testing.assert_allclose(raw.y, [np.sqrt(2), r, r], rtol=1e-4)
-    np.testing.assert_allclose(form.G.T @ raw.Z, form.c, atol=1e-6)
-    assert abs(form.c @ raw.y + form.h0 @ raw.Z) < 1e-6
-    Z1 = raw.Z[:4].reshape(2, 2, order="F")
-    np.testing.assert_allclose(Z1, [[1, -np.sqrt(2)], [-np.sqrt(2), 2]], atol=1e-4)
-    for Zb in (Z1, raw.Z[4:].reshape(3, 3, order="F")):
-        np.testing.assert_allclose(Zb, Zb.T, atol=1e-9)
-        assert np.linalg.eigvalsh(Zb)[0] > -1e-7
+    assert_hand_sdp_solution(form, sdmpc.backends.get("ipm").setup(form).solve_conic(form.h0))
 
 
 @pytest.mark.parametrize("x", list(PINNED))
