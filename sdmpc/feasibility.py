@@ -21,7 +21,7 @@ import numpy as np
 from . import backends as _backends
 from .formulation import DEFAULT_MARGIN, formulate
 from .formulation.feasibility import stabilisation_form
-from .problem import Problem, as_state
+from .problem import Problem, as_positive, as_state
 from .solution import LMISolution, make_solution
 
 __all__ = ["FeasibilityVerdict", "certified_feasibility", "bisect_feasible", "max_sampling_interval",
@@ -114,8 +114,7 @@ def bisect_feasible(make_problem, lo: float, hi: float, x0=None, *, rtol: float 
     lo, hi = float(lo), float(hi)
     if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
         raise ValueError(f"need finite lo < hi, got lo={lo!r}, hi={hi!r}")
-    if not (np.isfinite(rtol) and rtol > 0):
-        raise ValueError(f"rtol must be a positive number, got {rtol!r}")
+    rtol = as_positive(rtol, "rtol")
     history = []
 
     def check(value):

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
+from .problem import as_positive
+
 __all__ = ["zoh_discretisation", "sampled_data_lqr", "continuous_lqr"]
 
 
@@ -20,8 +22,7 @@ def zoh_discretisation(A, B, Q, R, delta: float):
     [x_k; u_k]^T [[Qd, Sd], [Sd^T, Rd]] [x_k; u_k]`` for the held input u_k.
     """
     A, B, Q, R = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (A, B, Q, R))
-    if not (np.isfinite(delta) and delta > 0):
-        raise ValueError(f"delta must be a finite positive number, got {delta!r}")
+    delta = as_positive(delta, "delta")
     n, m = B.shape
     Ac = np.zeros((n + m, n + m))
     Ac[:n, :n], Ac[:n, n:] = A, B

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Problem", "MixedConstraintWarning", "as_state"]
+__all__ = ["Problem", "MixedConstraintWarning", "as_state", "as_positive"]
 
 
 class MixedConstraintWarning(UserWarning):
@@ -74,6 +74,18 @@ def _as_bounds(value, name: str, size: int) -> np.ndarray:
     if np.any(arr <= 0):
         raise ValueError(f"{name} must be positive (inf for no bound); got {arr.tolist()}")
     return arr
+
+
+def as_positive(value, name: str, unit: str = "") -> float:
+    """``value`` as a finite number > 0, or a ValueError naming ``name`` (``unit``, e.g.
+    " of seconds", completes the message). The one check for every positive scalar argument."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a positive number{unit}, got {value!r}") from exc
+    if not (np.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be a finite positive number{unit}, got {value!r}")
+    return v
 
 
 def as_state(value, n: int, name: str = "x") -> np.ndarray:
@@ -169,12 +181,7 @@ class Problem:
         Q = _as_spd(self.Q, "Q", n)
         R = _as_spd(self.R, "R", m)
 
-        try:
-            delta_max = float(self.delta_max)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"delta_max must be a positive number, got {self.delta_max!r}") from exc
-        if not np.isfinite(delta_max) or delta_max <= 0:
-            raise ValueError(f"delta_max must be a finite positive number, got {self.delta_max!r}")
+        delta_max = as_positive(self.delta_max, "delta_max")
 
         rows_c, rows_d = [], []
         if self.C is not None or self.D is not None:

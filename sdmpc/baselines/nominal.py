@@ -28,7 +28,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..lqr import zoh_discretisation
-from ..problem import Problem, as_state
+from ..problem import Problem, as_positive, as_state
 
 __all__ = ["NominalMPC", "QP_SOLVER_PREFERENCE"]
 
@@ -76,9 +76,7 @@ class NominalMPC:
             raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
         if not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
-        delta = problem.delta_max if delta is None else float(delta)
-        if not (np.isfinite(delta) and delta > 0):
-            raise ValueError(f"delta must be a finite positive number, got {delta!r}")
+        delta = problem.delta_max if delta is None else as_positive(delta, "delta")
         if vertex is not None and weights is not None:
             raise ValueError("give vertex or weights, not both")
         if vertex is not None:
@@ -96,8 +94,7 @@ class NominalMPC:
         if solver not in qpsolvers.available_solvers:
             raise ValueError(f"solver {solver!r} is not an installed qpsolvers solver; installed: "
                              f"{qpsolvers.available_solvers}")
-        if not (np.isfinite(soft_penalty) and soft_penalty > 0):
-            raise ValueError(f"soft_penalty must be a finite positive number, got {soft_penalty!r}")
+        soft_penalty = as_positive(soft_penalty, "soft_penalty")
 
         self.problem, self.horizon, self.delta = problem, int(horizon), delta
         self.alpha, self.solver, self.soft_penalty = alpha, solver, float(soft_penalty)

@@ -14,6 +14,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..problem import as_positive
+
 __all__ = ["CampaignSpec", "RunTask", "CONTROLLERS", "run_streams"]
 
 CONTROLLERS = ("online", "offline", "nominal")
@@ -58,8 +60,7 @@ class CampaignSpec:
             raise ValueError("backends must name at least one backend")
         if not isinstance(self.runs, int) or self.runs < 1:
             raise ValueError(f"runs must be a positive integer, got {self.runs!r}")
-        if not (np.isfinite(self.t_final) and self.t_final > 0):
-            raise ValueError(f"t_final must be a positive number, got {self.t_final!r}")
+        object.__setattr__(self, "t_final", as_positive(self.t_final, "t_final"))
         if self.initial_states not in ("ellipsoid", "file"):
             raise ValueError(f"initial_states must be 'ellipsoid' or 'file', got {self.initial_states!r}")
         if self.initial_states == "file" and not self.states:

@@ -13,23 +13,13 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from ..problem import Problem
+from ..problem import Problem, as_positive
 
 __all__ = ["SamplingSchedule", "ConstantSampling", "UniformSampling", "SequenceSampling"]
 
 #: relative slack when comparing an interval with delta_max (a delta_max read from a file or
 #: computed as t_{k+1} - t_k may differ from the problem's by rounding)
 _DELTA_RTOL = 1e-12
-
-
-def _positive(value, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a positive number, got {value!r}") from exc
-    if not (np.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a finite positive number, got {value!r}")
-    return v
 
 
 def _check_below(delta: float, problem: Problem, what: str) -> None:
@@ -54,7 +44,7 @@ class ConstantSampling(SamplingSchedule):
     """delta_k = delta for every k."""
 
     def __init__(self, delta: float):
-        self.delta = _positive(delta, "delta")
+        self.delta = as_positive(delta, "delta")
 
     def validate(self, problem: Problem) -> None:
         _check_below(self.delta, problem, "delta")
@@ -70,8 +60,8 @@ class UniformSampling(SamplingSchedule):
     """delta_k drawn independently and uniformly from [delta_min, delta_max] (seeded by simulate)."""
 
     def __init__(self, delta_min: float, delta_max: float):
-        self.delta_min = _positive(delta_min, "delta_min")
-        self.delta_max = _positive(delta_max, "delta_max")
+        self.delta_min = as_positive(delta_min, "delta_min")
+        self.delta_max = as_positive(delta_max, "delta_max")
         if self.delta_min > self.delta_max:
             raise ValueError(f"delta_min = {self.delta_min:g} must not exceed delta_max = {self.delta_max:g}")
 

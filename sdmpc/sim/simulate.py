@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..problem import Problem, as_state
+from ..problem import Problem, as_positive, as_state
 from .integrator import DEFAULT_DENSE_POINTS, PlantIntegrator
 from .sampling import ConstantSampling, SamplingSchedule, SequenceSampling
 from .uncertainty import RandomVertices, Uncertainty, check_weights
@@ -132,12 +132,7 @@ class Simulator:
         if not callable(controller):
             raise ValueError(f"controller must be callable x -> u, got {type(controller).__name__}")
         x = as_state(x0, p.n, "x0").copy()
-        try:
-            t_final = float(t_final)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"t_final must be a positive number, got {t_final!r}") from exc
-        if not (np.isfinite(t_final) and t_final > 0):
-            raise ValueError(f"t_final must be a finite positive number, got {t_final!r}")
+        t_final = as_positive(t_final, "t_final")
         if sampling is None:
             sampling = ConstantSampling(p.delta_max)
         if not isinstance(sampling, SamplingSchedule):

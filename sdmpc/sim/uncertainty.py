@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..problem import Problem
+from ..problem import Problem, as_positive
 
 __all__ = ["Uncertainty", "Realisation", "FixedVertex", "FixedWeights", "RandomVertices",
            "CallableWeights", "check_weights", "SIMPLEX_TOL"]
@@ -156,13 +156,7 @@ class RandomVertices(Uncertainty):
         if isinstance(switch_every, bool) or not isinstance(switch_every, (int, np.integer)) or switch_every < 1:
             raise ValueError(f"switch_every must be an integer >= 1 (sampling intervals), got {switch_every!r}")
         if switch_time is not None:
-            try:
-                st = float(switch_time)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"switch_time must be a positive number of seconds, got {switch_time!r}") from exc
-            if not (np.isfinite(st) and st > 0):
-                raise ValueError(f"switch_time must be a finite positive number of seconds, got {switch_time!r}")
-            switch_time = st
+            switch_time = as_positive(switch_time, "switch_time", " of seconds")
         if mode not in ("vertex", "simplex"):
             raise ValueError(f"mode must be 'vertex' or 'simplex', got {mode!r}")
         self.switch_every = int(switch_every)
