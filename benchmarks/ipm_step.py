@@ -25,7 +25,9 @@ warm ipm step goes (the compiled kernel's sections timed on a real iterate, see
 from __future__ import annotations
 
 import argparse
+import os
 import platform
+import sys
 import time
 import warnings
 
@@ -37,23 +39,10 @@ from sdmpc.formulation import certify
 from sdmpc.mpc import OnlineMPC
 from sdmpc.sim import RandomVertices, UniformSampling, simulate
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from offline_lookup import cvxpy_problem  # noqa: E402  (the same CVXPY model, not a copy)
+
 PINNED_X0 = 2079.3077      # tests/test_regression_eps.py (clarabel and cvxopt agree to 1e-8)
-
-
-def cvxpy_problem(form, theta_value=None):
-    """The ConicForm as a CVXPY problem; theta a Parameter (DPP) or, if given, a constant."""
-    import cvxpy as cp
-
-    y = cp.Variable(form.n_vars)
-    theta = cp.Parameter(form.H.shape[1]) if theta_value is None else theta_value
-    G, H = form.G.tocsr(), form.H.tocsr()
-    cons = []
-    for b in form.blocks:
-        sl = b.span
-        vec = form.h0[sl] + H[sl] @ theta + G[sl] @ y
-        S = cp.reshape(vec, (b.size, b.size), order="F")
-        cons.append(0.5 * (S + S.T) >> 0)
-    return cp.Problem(cp.Minimize(form.c @ y), cons), theta, y
 
 
 def gain(form, yv):

@@ -40,12 +40,14 @@ def states_in_first_ellipsoid(tab, count, rng):
     return (d * r) @ R.T
 
 
-def cvxpy_parametric(form):
-    """One CVXPY problem of the conic form; theta is a Parameter (DPP: re-solves skip compiling)."""
+def cvxpy_problem(form, theta_value=None):
+    """The ConicForm as a CVXPY problem: theta a Parameter (DPP: re-solves skip compiling) or,
+    if given, a constant (a new problem per state, what a new user writes). The one CVXPY model
+    every benchmark uses."""
     import cvxpy as cp
 
     y = cp.Variable(form.n_vars)
-    theta = cp.Parameter(form.H.shape[1])
+    theta = cp.Parameter(form.H.shape[1]) if theta_value is None else theta_value
     G, H = form.G.tocsr(), form.H.tocsr()
     cons = []
     for b in form.blocks:
@@ -53,8 +55,12 @@ def cvxpy_parametric(form):
         vec = form.h0[sl] + H[sl] @ theta + G[sl] @ y
         S = cp.reshape(vec, (b.size, b.size), order="F")
         cons.append(0.5 * (S + S.T) >> 0)
-    prob = cp.Problem(cp.Minimize(form.c @ y), cons)
-    return prob, theta, y
+    return cp.Problem(cp.Minimize(form.c @ y), cons), theta, y
+
+
+def cvxpy_parametric(form):
+    """One CVXPY problem with theta a Parameter (see :func:`cvxpy_problem`)."""
+    return cvxpy_problem(form)
 
 
 def median_per_call(fn, number, repeat=7):

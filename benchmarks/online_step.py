@@ -41,7 +41,7 @@ from sdmpc.backends.clarabel_ import DEFAULTS as CLARABEL_DEFAULTS
 from sdmpc.sim import RandomVertices, UniformSampling
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from offline_lookup import cvxpy_parametric  # noqa: E402  (the same CVXPY model, not a copy)
+from offline_lookup import cvxpy_parametric, cvxpy_problem  # noqa: E402  (the same CVXPY model, not a copy)
 
 #: pinned optimum at x0 (tests/test_regression_eps.py)
 CSTR_EPS = 2079.3077
@@ -131,17 +131,8 @@ def clarabel_object_cost(form, x, x1, repeats):
 
 def cvxpy_naive_solve(form, x, opts):
     """What a new user writes: a new CVXPY problem per state (state entering as constants)."""
-    import cvxpy as cp
-
     theta, s = form.theta(x)
-    h = form.rhs(theta)
-    y = cp.Variable(form.n_vars)
-    G = form.G.tocsr()
-    cons = []
-    for b in form.blocks:
-        S = cp.reshape(h[b.span] + G[b.span] @ y, (b.size, b.size), order="F")
-        cons.append(0.5 * (S + S.T) >> 0)
-    prob = cp.Problem(cp.Minimize(form.c @ y), cons)
+    prob, _, _ = cvxpy_problem(form, theta)
     prob.solve(solver="CLARABEL", **opts)
     return prob, s
 
@@ -248,7 +239,7 @@ def main(argv=None):
     def mt(a):
         return float(np.median(a)) if a else np.nan
 
-    print(f"\nreferences on the same states (Clarabel at sdmpc's tolerances):")
+    print("\nreferences on the same states (Clarabel at sdmpc's tolerances):")
     print(f"{'':26s} {'wall ms':>9s} {'solver ms':>9s} {'wall/solver':>11s} {'vs sdmpc clarabel step':>23s}")
     for name, t, sv in (("CVXPY naive (new problem)", naive_t, naive_solver),
                         ("CVXPY parametric (DPP)", param_t, param_solver)):
