@@ -187,6 +187,7 @@ def _cmd_compare(args) -> int:
     ok = result.any_optimal
     if args.closed_loop:
         from .compare import CLOSED_LOOP_FIELDS, compare_closed_loop
+        from .mpc.base import GAMMA_SLACK
 
         controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
         runnable = [r["backend"] for r in result.rows if r["status"] not in ("unavailable", "error")]
@@ -215,7 +216,7 @@ def _cmd_compare(args) -> int:
                 console.print(f"  [bold]{r['controller']}/{r['backend']}[/bold]: {r['error']}", highlight=False)
         out["closed_loop"] = [{k: r[k] for k in CLOSED_LOOP_FIELDS} for r in rows]
         online_bad = [r for r in rows if r["controller"] == "online" and r["J"] is not None
-                      and r["J"] > r["gamma0"] * (1 + 1e-6)]
+                      and r["J"] > r["gamma0"] * (1 + GAMMA_SLACK)]
         if online_bad:
             console.print("[bold red]!!! on-line MPC exceeded its guaranteed cost bound[/bold red]")
             ok = False
@@ -245,6 +246,7 @@ def _controller(args, ex):
 
 def _run_and_report(args, ex, ctrl) -> int:
     from . import plot
+    from .mpc.base import GAMMA_SLACK, initial_bound
     from .sim import simulate
 
     x0 = _vector(args.x0, ex.problem.n, "x0")
@@ -253,13 +255,8 @@ def _run_and_report(args, ex, ctrl) -> int:
         raise UsageError(f"example {ex.name!r} has no x0: give --x0")
     traj = simulate(ex.problem, ctrl, x0, args.t_final, sampling=_sampling(args.sampling, ex),
                     uncertainty=_uncertainty(args.uncertainty), seed=args.seed)
-    recs = getattr(ctrl, "records", None) or []
     kind = type(ctrl).__name__
-    gamma0 = None
-    if kind == "OnlineMPC" and recs:
-        gamma0 = float(recs[0]["gamma"])
-    elif kind == "OfflineMPC":
-        gamma0 = float(ctrl.eps[0])
+    gamma0 = initial_bound(ctrl)
     print(f"{kind} on {ex.name} from x0 = {np.array2string(np.asarray(x0), precision=4)}, seed {traj.seed}, "
           f"{len(traj.steps)} steps over {args.t_final:g} s")
     print(f"  J = {traj.cost:.6g}", end="")
@@ -282,7 +279,7 @@ def _run_and_report(args, ex, ctrl) -> int:
             "u_samples": traj.u_samples.tolist()}, indent=2) + "\n")
         print(f"wrote {args.json}")
     bad = traj.max_constraint > 1 + 1e-6 and kind in ("OnlineMPC", "OfflineMPC")
-    bad = bad or (kind == "OnlineMPC" and gamma0 is not None and traj.cost > gamma0 * (1 + 1e-6))
+    bad = bad or (kind == "OnlineMPC" and gamma0 is not None and traj.cost > gamma0 * (1 + GAMMA_SLACK))
     return EXIT_PROBLEM if bad else EXIT_OK
 
 

@@ -135,6 +135,7 @@ def compare_closed_loop(example, backends, controllers=("online",), *, seed: int
     off-line table (Theorem 2 gives stability only, so J/eps_1 is reported, not checked) and
     empty for the nominal MPC (no guarantee).
     """
+    from .mpc.base import CONVERGED_RATIO, initial_bound
     from .mpc.offline import OfflineMPC
     from .mpc.online import OnlineMPC
     from .sim import RandomVertices, Simulator, UniformSampling
@@ -171,15 +172,14 @@ def compare_closed_loop(example, backends, controllers=("online",), *, seed: int
                 from .baselines import NominalMPC
                 ctrl = NominalMPC(p, **(nominal_options or {}))
             traj = sim.run(ctrl, x0, t_final, sampling=sampling, uncertainty=uncertainty, seed=seed)
-            gamma0 = (float(ctrl.records[0]["gamma"]) if c == "online" else
-                      float(ctrl.eps[0]) if c == "offline" else None)
+            gamma0 = initial_bound(ctrl)
             times = traj.controller_times
             row.update(J=float(traj.cost), gamma0=gamma0,
                        ratio=None if gamma0 is None else float(traj.cost) / gamma0,
                        max_constraint=float(traj.max_constraint), steps=len(traj.steps),
                        step_time_median=float(np.median(times)) if times.size else None,
                        fallbacks=int(traj.n_fallbacks),
-                       converged=bool(np.linalg.norm(traj.x_final) <= 1e-2 * np.linalg.norm(x0)))
+                       converged=bool(np.linalg.norm(traj.x_final) <= CONVERGED_RATIO * np.linalg.norm(x0)))
             row["trajectory"] = traj
         except Exception as exc:  # a row with the reason; the comparison goes on
             row["error"] = f"{type(exc).__name__}: {exc}"

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .worker import GAMMA_SLACK
+from ..mpc.base import GAMMA_SLACK
 
 __all__ = ["summarise", "CampaignSummary", "CONSTRAINT_SLACK"]
 

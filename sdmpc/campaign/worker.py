@@ -14,15 +14,12 @@ import traceback
 import numpy as np
 
 from ..io import example_from_dict
+from ..mpc.base import CONVERGED_RATIO, initial_bound
 from ..sim import RandomVertices, Simulator, UniformSampling
 from .spec import CampaignSpec, RunTask, run_streams
 
-__all__ = ["RunContext", "ROW_FIELDS", "GAMMA_SLACK"]
+__all__ = ["RunContext", "ROW_FIELDS"]
 
-#: J <= gamma(t0) is checked with this relative slack (solver tolerance of eps and quadrature)
-GAMMA_SLACK = 1e-6
-#: a run has converged when ||x(t_final)|| <= CONVERGED_RATIO ||x0||
-CONVERGED_RATIO = 1e-2
 
 ROW_FIELDS = ("run", "controller", "backend", "seed", "sim_seed", "x0", "J", "gamma0", "ratio",
               "max_constraint", "converged", "steps", "fallbacks", "step_time_median",
@@ -108,12 +105,8 @@ class RunContext:
             ctrl = self.controller(task)
             traj = self.simulator.run(ctrl, x0, spec.t_final, sampling=self.sampling,
                                       uncertainty=self.uncertainty, seed=sim_seed)
-            if task.controller == "online":
-                gamma0 = float(ctrl.records[0]["gamma"])
-            elif task.controller == "offline":
-                gamma0 = float(ctrl.eps[0])          # eps_1: no cost guarantee (Theorem 2)
-            else:
-                gamma0 = float("nan")
+            bound = initial_bound(ctrl)                 # off-line: eps_1, no cost guarantee
+            gamma0 = float("nan") if bound is None else bound
             times = [s["controller_time"] for s in traj.steps]
             recs = getattr(ctrl, "records", []) or []
             row.update(J=float(traj.cost), gamma0=gamma0, ratio=float(traj.cost) / gamma0 if gamma0 == gamma0 else float("nan"),

@@ -17,7 +17,29 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Controller", "StaticFeedback"]
+__all__ = ["Controller", "StaticFeedback", "initial_bound", "GAMMA_SLACK", "CONVERGED_RATIO"]
+
+#: J <= gamma(t0) is checked with this relative slack (solver tolerance of eps, quadrature)
+GAMMA_SLACK = 1e-6
+#: a closed loop has converged when ||x(t_final)|| <= CONVERGED_RATIO ||x0||
+CONVERGED_RATIO = 1e-2
+
+
+def initial_bound(controller) -> float | None:
+    """The cost figure of the run just simulated with ``controller``.
+
+    gamma(t0) of an :class:`~sdmpc.mpc.online.OnlineMPC` (J <= gamma(t0) is guaranteed);
+    eps_1 of an off-line table (Theorem 2 gives stability only: J / eps_1 is reported, never
+    judged); None for any other controller (no guarantee).
+    """
+    from .offline import OfflineMPC
+    from .online import OnlineMPC
+
+    if isinstance(controller, OnlineMPC):
+        return float(controller.records[0]["gamma"]) if controller.records else None
+    if isinstance(controller, OfflineMPC):
+        return float(controller.eps[0])
+    return None
 
 
 @runtime_checkable
