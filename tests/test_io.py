@@ -12,7 +12,22 @@ from sdmpc.io import example_to_dict, load_example, save_example
 def test_shipped_files_are_the_paper_examples():
     data = files("sdmpc.examples")
     cstr = load_example(data / "cstr.json")
+    # sdmpc.examples.cstr() reads this file: check it against the paper's numbers (Section V.B)
+    p = cstr.problem
+    np.testing.assert_array_equal(p.A[0], [[-1.6576, -0.0094], [6.5763, -6.2465]])
+    np.testing.assert_array_equal(p.A[1], [[-1.6576, -0.0094], [65.7625, -5.4048]])
+    np.testing.assert_array_equal(p.A[2], [[-7.5763, -0.0935], [65.7625, -5.4048]])
+    np.testing.assert_array_equal(p.A[3], [[-7.5763, -0.0935], [657.6253, 3.0115]])
+    for B in p.B:
+        np.testing.assert_array_equal(B, [[0.15, 0.0], [0.0, -0.912]])
+    np.testing.assert_array_equal(p.Q, np.diag([20.0, 20.0]))
+    np.testing.assert_array_equal(p.R, np.diag([0.2, 0.2]))
+    assert p.delta_max == 0.1
+    np.testing.assert_array_equal(np.abs(p.D), [[2.0, 0.0], [0.0, 1.0]])    # |u1| <= 0.5, |u2| <= 1
+    assert not np.any(p.C)
     assert cstr.problem.fingerprint() == sdmpc.examples.cstr().problem.fingerprint()
+    np.testing.assert_array_equal(cstr.offline_states[:, 0],
+                                  [0.14, 0.09, 0.07, 0.06, 0.05, 0.03, 0.02, 0.017, 0.01, 0.001])
     np.testing.assert_array_equal(cstr.x0, [0.1, 2.0])
     assert cstr.offline_states.shape == (10, 2) and cstr.delta_min == 0.05
     sm = load_example(data / "spring_mass.toml")

@@ -44,24 +44,17 @@ class Example:
 
 
 def cstr() -> Example:
-    """The CSTR of Section V.B (x1 concentration, x2 temperature; four vertices).
+    """The CSTR of Section V.B (x1 concentration, x2 temperature; four vertices), read from the
+    shipped problem file ``sdmpc/examples/cstr.json`` (the one copy of the paper's data).
 
     Every vertex is open-loop stable (one quadratic Lyapunov function serves all four), so
     convergence on this example alone proves nothing about a controller.
     """
-    A = [
-        [[-1.6576, -0.0094], [6.5763, -6.2465]],
-        [[-1.6576, -0.0094], [65.7625, -5.4048]],
-        [[-7.5763, -0.0935], [65.7625, -5.4048]],
-        [[-7.5763, -0.0935], [657.6253, 3.0115]],
-    ]
-    B = [[0.15, 0.0], [0.0, -0.912]]
-    p = Problem(A=A, B=B, Q=np.diag([20.0, 20.0]), R=np.diag([0.2, 0.2]), delta_max=0.1,
-                u_max=[0.5, 1.0])
-    a = [0.14, 0.09, 0.07, 0.06, 0.05, 0.03, 0.02, 0.017, 0.01, 0.001]
-    return Example("cstr", p, x0=np.array([0.1, 2.0]),
-                   offline_states=np.array([[ai, 0.0] for ai in a]), delta_min=0.05,
-                   description="CSTR of Raff, Sinz, Allgower, Section V.B")
+    from importlib.resources import files
+
+    from ..io import load_example
+
+    return load_example(files(__name__) / "cstr.json")
 
 
 def spring_mass(k_min: float = 0.5, k_max: float = 10.0, delta_max: float = 0.2) -> Example:
