@@ -10,8 +10,11 @@ with ``sdmpc.sim.simulate`` and ``OnlineMPC(backend="ipm", warm_start=True)``:
 * ``CVXPY-parametric``: one ``cp.Problem`` of the same conic program (the state-dependent
   parameter vector theta as a ``cp.Parameter``, DPP, compiled once), re-solved by Clarabel with
   sdmpc's Clarabel settings, plus the gain K = L M^-1;
-* ``CVXPY-naive``: the same problem built and compiled for every state (what a new user who
-  writes the LMIs with the state as a constant pays), solved by Clarabel, plus the gain.
+* ``CVXPY-naive``: the same ConicForm built and compiled for every state, solved by Clarabel,
+  plus the gain (a lower bound of a new user's cost: the LMIs arrive already vectorised);
+* ``CVXPY-paper``: Theorem 1 written from the problem's matrices with ``cp.bmat``
+  (:func:`sdmpc.reference.theorem1_cvxpy`, the state a constant), built, compiled and solved by
+  Clarabel for every state, plus the gain: what a new user without sdmpc writes and pays.
 
 "solve + gain" is the step's wall time without sdmpc's numpy certificate (timed separately:
 ``certify`` on the same result); for the CVXPY rows there is no certificate. Every method solves
@@ -78,8 +81,15 @@ def time_backend(solver, form, states, repeats=1):
         yield best, best_cert, sol.iterations, sol.eps, sol.status
 
 
-def time_cvxpy(form, states, parametric, repeats=1):
+def time_cvxpy(form, states, parametric, repeats=1, paper=False):
+    """CVXPY references (solve + gain). parametric: the ConicForm compiled once, theta a
+    Parameter; else built and compiled per state — from the ConicForm (``paper=False``, G and
+    h already vectorised by sdmpc) or from the problem's matrices with cp.bmat as the paper
+    writes Theorem 1 (``paper=True``, :func:`sdmpc.reference.theorem1_cvxpy`: what a new user
+    without sdmpc writes)."""
     import cvxpy as cp
+
+    from sdmpc.reference import theorem1_cvxpy
 
     opts = {k: v for k, v in CLARABEL_DEFAULTS.items() if k != "verbose"}
     if parametric:
@@ -96,13 +106,19 @@ def time_cvxpy(form, states, parametric, repeats=1):
             t = time.perf_counter()
             if parametric:
                 theta.value = th
+            elif paper:
+                prob, v = theorem1_cvxpy(form.problem, x)
             else:
                 prob, _, y = cvxpy_problem(form, th)
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     prob.solve(solver="CLARABEL", **opts)
-                K = gain(form, y.value) if y.value is not None else None
+                if paper:
+                    ok = v["M"].value is not None
+                    K = np.linalg.solve(v["M"].value, v["L"].value.T).T if ok else None
+                else:
+                    K = gain(form, y.value) if y.value is not None else None
             except cp.error.SolverError:
                 K = None
             wall = min(wall, time.perf_counter() - t)
@@ -256,6 +272,7 @@ def main(argv=None):
         "cvxopt": time_backend(sdmpc.backends.get("cvxopt").setup(form), form, states, R),
         "CVXPY-parametric": time_cvxpy(form, states, parametric=True, repeats=R),
         "CVXPY-naive": time_cvxpy(form, states, parametric=False, repeats=R),
+        "CVXPY-paper": time_cvxpy(form, states, parametric=False, repeats=R, paper=True),
     }
     results = {k: [] for k in gens}
     for _ in states:
@@ -284,14 +301,21 @@ def main(argv=None):
           f"clarabel {e_cla:.6f}; ipm vs clarabel rel {abs(e_ipm - e_cla) / e_cla:.1e}")
     worst = max(abs(a[3] - b[3]) / abs(b[3]) for a, b in zip(results["ipm warm"], results["clarabel"]))
     print(f"largest relative eps difference ipm warm vs clarabel along the loop: {worst:.1e}")
+    agree = [abs(a[3] - b[3]) / abs(b[3]) for a, b in zip(results["CVXPY-paper"], results["ipm warm"])
+             if a[4] == "optimal"]
+    if agree:
+        print(f"largest relative eps difference CVXPY-paper vs ipm warm on the {len(agree)} states it "
+              f"solved 'optimal': {max(agree):.1e}")
     print(f"ratios: CVXPY-parametric / ipm warm = {med['CVXPY-parametric'] / ref_warm:.1f}x, "
-          f"CVXPY-naive / ipm warm = {med['CVXPY-naive'] / ref_warm:.1f}x; "
+          f"CVXPY-naive / ipm warm = {med['CVXPY-naive'] / ref_warm:.1f}x, "
+          f"CVXPY-paper / ipm warm = {med['CVXPY-paper'] / ref_warm:.1f}x; "
           f"CVXPY-parametric / ipm cold = {med['CVXPY-parametric'] / ref_cold:.1f}x, "
           f"CVXPY-naive / ipm cold = {med['CVXPY-naive'] / ref_cold:.1f}x")
     per_state = {k: np.median([a[0] / b[0] for a, b in zip(results[k], results["ipm warm"])])
-                 for k in ("CVXPY-parametric", "CVXPY-naive")}
+                 for k in ("CVXPY-parametric", "CVXPY-naive", "CVXPY-paper")}
     print(f"median over the states of the per-state ratio: CVXPY-parametric / ipm warm = "
-          f"{per_state['CVXPY-parametric']:.1f}x, CVXPY-naive / ipm warm = {per_state['CVXPY-naive']:.1f}x")
+          f"{per_state['CVXPY-parametric']:.1f}x, CVXPY-naive / ipm warm = {per_state['CVXPY-naive']:.1f}x, "
+          f"CVXPY-paper / ipm warm = {per_state['CVXPY-paper']:.1f}x")
     cold_its = [r[2] for r in results["ipm cold"]]
     print(f"\nclosed loop OnlineMPC(ipm, warm_start=True): iterations per step {loop_its}")
     print(f"  relaxed form (no 13b) from step {loop_relaxed.index(True) if any(loop_relaxed) else '-'}; "
