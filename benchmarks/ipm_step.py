@@ -164,7 +164,7 @@ def profile_kernel(form, states, j=6, reps=300):
         hi = h[data.perm].copy()
         z0 = np.asarray(point[1])[data.perm].copy()
         hist = np.zeros((max_iter + 1, 13))
-        run = lambda: m._hsd(data.blk, data.nu, data.G, data.GT, data.fptr, data.fa, data.fc,  # noqa: E731
+        run = lambda: m._hsd(data.blk, data.nu, data.Gs, data.GTs, data.fptr, data.fa, data.fc,  # noqa: E731
                              data.fv, data.c, hi, data.G_pinv, point[0], z0, 1, data.fpar, data.ipar,
                              hist, data.ws)
         return data, hi, run

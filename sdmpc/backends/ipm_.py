@@ -55,6 +55,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from numba import njit
 
 from ..solution import RawResult
@@ -103,8 +104,10 @@ class _Data:
     fv: np.ndarray
     c: np.ndarray
     nu: int                  # barrier parameter of the cone: sum of block sizes
-    G: np.ndarray            # dense G, internal row order (N, n): G y and G^T Z by BLAS
-    GT: np.ndarray           # its transpose, C-contiguous (n x 16 columns: faster than sparse)
+    G: np.ndarray            # dense G, internal row order (N, n): the dual polish (Python)
+    Gs: tuple                # G as CSR (indptr, indices, values): G y in the kernel (1004
+                             # nonzeros on the CSTR against 16 000 dense entries to stream)
+    GTs: tuple               # G^T as CSR: G^T Z in the kernel
     G_pinv: np.ndarray       # (n, N) pseudo-inverse of G: cold primal start and dual polish
     fpar: np.ndarray         # the float options in _FLOAT_OPTIONS order
     ipar: np.ndarray         # max_iter, stall
@@ -175,7 +178,7 @@ class IpmBackend(Backend):
         as_f = lambda v: np.ascontiguousarray(v, dtype=float)      # noqa: E731
         return _Data(blk=as_i(blk).reshape(-1, 3), perm=as_i(perm),
                      fptr=as_i(fptr), fa=as_i(fa), fc=as_i(fc), fv=as_f(fv),
-                     c=as_f(form.c), nu=loff, G=Gd, GT=np.ascontiguousarray(Gd.T),
+                     c=as_f(form.c), nu=loff, G=Gd, Gs=_csr(Gd), GTs=_csr(Gd.T),
                      G_pinv=np.ascontiguousarray(np.linalg.pinv(Gd)),
                      fpar=as_f([opts[k] for k in _FLOAT_OPTIONS]),
                      ipar=as_i([opts["max_iter"], opts["stall"]]), opts=opts,
@@ -205,6 +208,13 @@ class IpmBackend(Backend):
         return raw
 
 
+def _csr(A):
+    """(indptr, indices, values) of the dense A: the kernel's sparse products (:func:`_spmv`)."""
+    A = sp.csr_matrix(A)
+    return (np.ascontiguousarray(A.indptr, dtype=np.int64), np.ascontiguousarray(A.indices, dtype=np.int64),
+            np.ascontiguousarray(A.data, dtype=float))
+
+
 def _solve_hsd(data, h, warm):
     """Run the compiled embedding (:func:`_hsd`) and turn its output into a RawResult."""
     n, N = data.c.size, data.perm.size
@@ -218,7 +228,7 @@ def _solve_hsd(data, h, warm):
                 mode, Z0 = 1, np.ascontiguousarray(np.asarray(Zw, dtype=float)[data.perm])
     hist = np.full((data.opts["max_iter"] + 1, 13), np.nan)
     (code, it, y, Zi, tau, kappa, hz, yb, Zb, taub, pres, dres, relgap, has_warm, yw, Zw) = _hsd(
-        data.blk, data.nu, data.G, data.GT, data.fptr, data.fa, data.fc, data.fv,
+        data.blk, data.nu, data.Gs, data.GTs, data.fptr, data.fa, data.fc, data.fv,
         data.c, hi, data.G_pinv, y0, Z0, mode, data.fpar, data.ipar, hist, data.ws)
     status = _STATUS[code]
     info = {"warm": mode > 0}
@@ -265,6 +275,17 @@ _MAXIT, _OPTIMAL, _PINF, _DINF, _STALLED, _SINGULAR, _NOTPD, _SMALLSTEP, _NOTINT
 _STATUS = ("max iterations", "optimal", "primal infeasible", "dual infeasible", "stalled",
            "singular Schur complement", "Schur complement not positive definite (rounding)",
            "step too small", "initial point not interior")
+
+
+@njit(**_JIT)
+def _spmv(A, x, out):
+    """out = A x for A = (indptr, indices, values) in CSR."""
+    ptr, idx, val = A
+    for r in range(out.size):
+        t = 0.0
+        for j in range(ptr[r], ptr[r + 1]):
+            t += val[j] * x[idx[j]]
+        out[r] = t
 
 
 @njit(**_JIT)
@@ -679,10 +700,25 @@ def _sturm(d, e, k, top):
 def _floor_block(X, rel, Wk, wv, k):
     """X (k x k, symmetric) with its eigenvalues raised to >= rel * max(1, max |eigenvalue|).
 
-    From the extreme eigenvalues first: nothing to do when the smallest is above the floor; a
+    First a Cholesky test of X - rel max(1, ||X||_F) I (||X||_F >= max |eigenvalue|): when it
+    passes the smallest eigenvalue is above the floor and nothing changes (~0.5 us on a 12 x 12
+    block against ~3.5 us for the eigenvalue bounds; the usual case of a warm start's dual).
+    Else from the extreme eigenvalues: nothing to do when the smallest is above the floor; a
     shift of the diagonal when it is above -floor (the large eigenvalues then move by less than
     2 floor, the same result to that accuracy); the eigen-decomposition only below that.
     """
+    W = Wk[0]
+    fro = 0.0
+    for p in range(k):
+        for q in range(k):
+            fro += X[p, q] * X[p, q]
+    shift = rel * max(1.0, np.sqrt(fro))
+    for p in range(k):
+        for q in range(p + 1):
+            W[p, q] = X[p, q]
+        W[p, p] -= shift
+    if _chol(W, Wk[1], k):
+        return
     lmin, lmax = _eig_bounds(X, Wk[0], wv[0], wv[1], wv[2], wv[3], k)
     top = max(1.0, max(abs(lmin), abs(lmax)))
     if lmin >= rel * top:
@@ -794,7 +830,7 @@ def _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa, cap, Wk, wv, cnt
 
 
 @njit(**_JIT)
-def _start(blk, nu, Gd, hi, Gpinv, y0, Z0, mode, dual_start, warm_floor, warm_floor_dual,
+def _start(blk, nu, Gs, hi, Gpinv, y0, Z0, mode, dual_start, warm_floor, warm_floor_dual,
            eye, y, S, Z, Wk, wv):
     """Initial (y, S, Z) in place; returns (tau, kappa).
 
@@ -810,7 +846,7 @@ def _start(blk, nu, Gd, hi, Gpinv, y0, Z0, mode, dual_start, warm_floor, warm_fl
         y[:] = -np.dot(Gpinv, hi)
     else:
         y[:] = y0
-    S[:] = np.dot(Gd, y)
+    _spmv(Gs, y, S)
     smax = 1.0
     for j in range(N):
         S[j] += hi[j]
@@ -1015,7 +1051,7 @@ def _workspace_views(data):
 
 
 @njit(**_JIT)
-def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, ipar, hist, ws):
+def _hsd(blk, nu, Gs, GTs, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, ipar, hist, ws):
     """The homogeneous self-dual embedding, start to finish (see the module docstring).
 
     mode 0: cold start; 1: warm from (y0, Z0); 2: warm from y0 with a cold dual.
@@ -1074,7 +1110,7 @@ def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
     cscale = 1.0
     for i in range(n):
         cscale = max(cscale, abs(c[i]))
-    tau, kappa = _start(blk, nu, Gd, hi, Gpinv, y0, Z0, mode, dual_start, warm_floor,
+    tau, kappa = _start(blk, nu, Gs, hi, Gpinv, y0, Z0, mode, dual_start, warm_floor,
                         warm_floor_dual, eye, y, S, Z, Wk, wv)
     if not _init_scaling(blk, S, Z, lam, Ri, Wk, wv):
         return (_NOTINTERIOR, 0, y, Z, tau, kappa, 0.0, y, Z, tau, np.inf, np.inf, np.inf, False, y, Z)
@@ -1090,14 +1126,14 @@ def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
     it = 0
     while True:
         # ------------------------------------------------------ residuals, stopping
-        rp[:] = np.dot(Gd, y)
+        _spmv(Gs, y, rp)
         pr_inf = 0.0          # ||S - G y||_inf, for the dual infeasibility test
         pres = 0.0
         for j in range(N):
             pr_inf = max(pr_inf, abs(S[j] - rp[j]))
             rp[j] = S[j] - rp[j] - hi[j] * tau
             pres = max(pres, abs(rp[j]))
-        GtZ[:] = np.dot(GdT, Z)
+        _spmv(GTs, Z, GtZ)
         dres = 0.0
         gz_inf = 0.0
         for i in range(n):
@@ -1221,7 +1257,7 @@ def _hsd(blk, nu, Gd, GdT, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
         # dS from the linearised primal equation itself (dS = G dy + h dtau + r2, exact in the
         # original coordinates) rather than as R Shat R^T: the primal residual then falls by
         # exactly 1 - alpha (1 - sigma) per step instead of drifting up near the optimum
-        rp[:] = np.dot(Gd, dy)
+        _spmv(Gs, dy, rp)
         for j in range(N):
             S[j] += alpha * (rp[j] + hi[j] * dtau + r2[j])
         for b in range(nb):

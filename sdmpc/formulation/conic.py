@@ -71,6 +71,7 @@ class ConicForm:
     #: positions of ``relaxed``'s stacked entries inside this form's stack
     relaxed_index: np.ndarray | None = None
     _groups: list = field(default_factory=list, repr=False)
+    _tril: tuple = field(default=(), repr=False)
 
     def __post_init__(self):
         # blocks grouped by size, so that certificates run one batched eigvalsh per size
@@ -82,6 +83,9 @@ class ConicForm:
                                          for i in idx]))
             for k, idx in sorted(groups.items())
         ]
+        # index pairs of M's stored triangle, for unpack (on every solve's hot path)
+        # (problem None: a hand-made conic program of the backend tests, nothing to unpack)
+        self._tril = np.tril_indices(self.problem.n) if self.problem is not None else ()
 
     # ---------------------------------------------------------------- sizes
     @property
@@ -141,7 +145,7 @@ class ConicForm:
         M = np.zeros((n, n))
         # entries are stored column by column of the upper triangle: (0,0), (0,1), (1,1), ...
         # which is the lower triangle row by row with the indices swapped
-        cols, rows = np.tril_indices(n)
+        cols, rows = self._tril
         M[rows, cols] = yM
         M[cols, rows] = yM
         L = y[self.var_slices["L"]].reshape((m, n), order="F")
