@@ -316,6 +316,11 @@ def main(argv=None):
     print(f"median over the states of the per-state ratio: CVXPY-parametric / ipm warm = "
           f"{per_state['CVXPY-parametric']:.1f}x, CVXPY-naive / ipm warm = {per_state['CVXPY-naive']:.1f}x, "
           f"CVXPY-paper / ipm warm = {per_state['CVXPY-paper']:.1f}x")
+    for k in ("CVXPY-naive", "CVXPY-paper"):
+        ok = [a[0] / b[0] for a, b in zip(results[k], results["ipm warm"]) if a[4] == "optimal"]
+        if ok:      # a failed CVXPY solve may end early or late: the ratio on its clean solves
+            print(f"  {k} / ipm warm on the {len(ok)} states {k} solved 'optimal': median {np.median(ok):.1f}x, "
+                  f"min {min(ok):.1f}x")
     cold_its = [r[2] for r in results["ipm cold"]]
     print(f"\nclosed loop OnlineMPC(ipm, warm_start=True): iterations per step {loop_its}")
     print(f"  relaxed form (no 13b) from step {loop_relaxed.index(True) if any(loop_relaxed) else '-'}; "

@@ -36,9 +36,9 @@ RawResult. The method:
   largest) and the embedding restarts there with tau = 1, kappa = <S, Z>/nu; the relaxed
   form's first solve starts from the full form's last point.
 
-On the CSTR closed loop of benchmarks/ipm_step.py (2026-12-14): 9 warm / 18 cold iterations,
-~0.25 ms per iteration (~40 % of it the per-block eigen-decompositions of the NT update),
-3.6 ms per warm step with sdmpc's Python around it; benchmarks/README.md has the profile. The
+On the CSTR closed loop of benchmarks/ipm_step.py (2026-12-15): 9 warm / 18 cold iterations,
+~0.2 ms per iteration (~40 % of it the per-block eigen-decompositions of the NT update),
+2.4 ms per warm step with sdmpc's Python around it; benchmarks/README.md has the profile. The
 first solve in a fresh environment compiles the kernel (~30 s; numba caches it in
 __pycache__). A backend instance holds its workspace (``_Data.ws``): one solve at a time per
 instance.
