@@ -181,7 +181,7 @@ def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None) -> 
     if dual:
         cy = float(form.c @ y)
         gap = abs(cy + float(h @ Z)) / max(1.0, abs(cy))
-        dres = float(np.max(np.abs(form.G.T @ Z - form.c))) / max(1.0, float(np.max(np.abs(form.c))))
+        dres = float(np.max(np.abs(form.dual_map(Z) - form.c))) / max(1.0, float(np.max(np.abs(form.c))))
         dviol = float(dv.max()) if dv.size else 0.0
     return Certificate(
         max_violation=float(viol[worst]), worst_block=worst, block_violations=viol,
@@ -215,7 +215,7 @@ def check_farkas(form, h: np.ndarray, Z: np.ndarray | None) -> FarkasEvidence:
     if not hz < 0:
         return FarkasEvidence(False, 0.0, rel_clip, hz, f"<h, Z> = {hz:.3g} is not negative")
     Zn = Zp / (-hz)
-    r = form.G.T @ Zn
+    r = form.dual_map(Zn)
     rn = float(np.linalg.norm(r))
     radius = np.inf if rn == 0 else 1.0 / rn
     ok = radius >= FARKAS_RADIUS

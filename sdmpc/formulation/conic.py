@@ -72,6 +72,7 @@ class ConicForm:
     relaxed_index: np.ndarray | None = None
     _groups: list = field(default_factory=list, repr=False)
     _tril: tuple = field(default=(), repr=False)
+    _GT: object = field(default=None, repr=False)
 
     def __post_init__(self):
         # blocks grouped by size, so that certificates run one batched eigvalsh per size
@@ -84,6 +85,9 @@ class ConicForm:
             for k, idx in sorted(groups.items())
         ]
         # index pairs of M's stored triangle, for unpack (on every solve's hot path)
+        # G^T as CSR once: the certificate's dual residual G^T Z is on every solve's path, and
+        # scipy's G.T builds a new matrix object per call (~15 us)
+        self._GT = self.G.T.tocsr()
         # (problem None: a hand-made conic program of the backend tests, nothing to unpack)
         self._tril = np.tril_indices(self.problem.n) if self.problem is not None else ()
 
@@ -136,6 +140,10 @@ class ConicForm:
 
     def slack(self, y: np.ndarray, h: np.ndarray) -> np.ndarray:
         return h + self.G @ y
+
+    def dual_map(self, Z: np.ndarray) -> np.ndarray:
+        """G^T Z (the dual constraint is G^T Z = c)."""
+        return self._GT @ Z
 
     # ---------------------------------------------------------------- variables
     def unpack(self, y: np.ndarray):
