@@ -190,7 +190,8 @@ def profile_kernel(form, states, j=6, reps=300):
         blk, w["Ri"], w["RiT"], w["lam"], hi, w["rp"], w["hh"], w["rph"], w["lam2"], w["inv_lsum"],
         w["inv_sqrt"], Wk[0]), reps)
     c = data.c
-    w["cmg"][:] = w["Bm"] @ w["hh"]
+    m._svec(blk, w["hh"], w["hs"])
+    w["cmg"][:] = w["Bm"] @ w["hs"]
     w["tmpn"][:] = w["cmg"] + c
     w["cmg"][:] = c - w["cmg"]
     m._cho_solve(w["Lm"], w["dm"], w["tmpn"], w["v"], n)
@@ -200,7 +201,7 @@ def profile_kernel(form, states, j=6, reps=300):
     w["rc"][:] = -w["lam2"]
 
     def lin():
-        return m._lin_solve(w["Bm"], w["Lm"], w["dm"], w["hh"], w["cmg"], w["v"], den, w["inv_lsum"], tau,
+        return m._lin_solve(w["Bm"], blk, w["s1"], w["s2"], w["Lm"], w["dm"], w["hh"], w["cmg"], w["v"], den, w["inv_lsum"], tau,
                             kappa, w["r1"], w["r2h"], 0.0, w["rc"], -tau * kappa, w["D"], w["Dr"], w["tmpn"],
                             w["u"], w["dy"], w["Sh"], w["Zh"])
 

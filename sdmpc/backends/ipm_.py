@@ -96,7 +96,8 @@ _FLOAT_OPTIONS = ("tol_feas", "tol_dual", "tol_gap", "tol_compl", "tol_infeas", 
 class _Data:
     """Everything the compiled solve needs, built once per form (``_prepare``)."""
 
-    blk: np.ndarray          # (blocks, 3) int64: size k, offset into the N-vectors, offset into lam
+    blk: np.ndarray          # (blocks, 4) int64: size k, offset into the N-vectors, offset into
+                             # lam, offset into the svec (upper triangle, row by row) vectors
     perm: np.ndarray         # stack index of every internal (block-after-block) entry
     fptr: np.ndarray         # per (block b, unknown i): the nonzeros (fa, fc) with values fv of
     fa: np.ndarray           # F_i on block b, from fptr[b n + i] to fptr[b n + i + 1]
@@ -148,7 +149,7 @@ class IpmBackend(Backend):
             raise ValueError(f"step must be a number in (0, 1), got {options.get('step')!r}")
         G = np.asarray(form.G.toarray(), dtype=float)
         n = G.shape[1]
-        perm, blk, zoff, loff = [], [], 0, 0
+        perm, blk, zoff, loff, soff = [], [], 0, 0, 0
         for k, idx, pos in form.size_groups():
             # pos[b] lists the entries of block b column by column; reshaped in C order each
             # k x k slice is the block's transpose, i.e. the block itself (symmetric, checked)
@@ -157,16 +158,17 @@ class IpmBackend(Backend):
                 raise ValueError("form.G has non-symmetric block columns: not a symmetric SDP")
             perm.append(pos.ravel())
             for _ in idx:
-                blk.append((k, zoff, loff))
+                blk.append((k, zoff, loff, soff))
                 zoff += k * k
                 loff += k
+                soff += k * (k + 1) // 2
         perm = np.concatenate(perm)
         Gd = np.ascontiguousarray(G[perm])
         if np.linalg.matrix_rank(Gd) < n:
             raise ValueError("form.G does not have full column rank: the Schur complement is singular")
         Gd[np.abs(Gd) <= 1e-300] = 0.0
         fptr, fa, fc, fv = [0], [], [], []
-        for k, o, _ in blk:
+        for k, o, _, _ in blk:
             Fb = Gd[o:o + k * k].reshape(k, k, n)
             for i in range(n):
                 a, b = np.nonzero(Fb[:, :, i])
@@ -176,13 +178,13 @@ class IpmBackend(Backend):
                 fptr.append(len(fa))
         as_i = lambda v: np.ascontiguousarray(v, dtype=np.int64)   # noqa: E731
         as_f = lambda v: np.ascontiguousarray(v, dtype=float)      # noqa: E731
-        return _Data(blk=as_i(blk).reshape(-1, 3), perm=as_i(perm),
+        return _Data(blk=as_i(blk).reshape(-1, 4), perm=as_i(perm),
                      fptr=as_i(fptr), fa=as_i(fa), fc=as_i(fc), fv=as_f(fv),
                      c=as_f(form.c), nu=loff, G=Gd, Gs=_csr(Gd), GTs=_csr(Gd.T),
                      G_pinv=np.ascontiguousarray(np.linalg.pinv(Gd)),
                      fpar=as_f([opts[k] for k in _FLOAT_OPTIONS]),
                      ipar=as_i([opts["max_iter"], opts["stall"]]), opts=opts,
-                     ws=np.zeros(_ws_size(n, Gd.shape[0], loff, max(b[0] for b in blk))))
+                     ws=np.zeros(_ws_size(n, Gd.shape[0], loff, max(b[0] for b in blk), soff)))
 
     # ------------------------------------------------------------------ solve
     def _run(self, data, form, h):
@@ -269,6 +271,7 @@ def _solve_hsd(data, h, warm):
 # symmetric, so row- and column-major agree), its NT eigenvalues lam from loff.
 _JIT = dict(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract"})
 _EPS = 2.220446049250313e-16
+_SQRT2 = 1.4142135623730951
 
 # status codes of _hsd (index into _STATUS)
 _MAXIT, _OPTIMAL, _PINF, _DINF, _STALLED, _SINGULAR, _NOTPD, _SMALLSTEP, _NOTINTERIOR = range(9)
@@ -286,6 +289,36 @@ def _spmv(A, x, out):
         for j in range(ptr[r], ptr[r + 1]):
             t += val[j] * x[idx[j]]
         out[r] = t
+
+
+@njit(**_JIT)
+def _svec(blk, X, out):
+    """out = svec of the symmetric blocks of X (full storage): upper triangles row by row,
+    off-diagonal entries times sqrt 2 (inner products are kept)."""
+    for b in range(blk.shape[0]):
+        k, o, u = blk[b, 0], blk[b, 1], blk[b, 3]
+        for p in range(k):
+            out[u] = X[o + p * k + p]
+            u += 1
+            for q in range(p + 1, k):
+                out[u] = _SQRT2 * X[o + p * k + q]
+                u += 1
+
+
+@njit(**_JIT)
+def _smat(blk, sv, X):
+    """X (full storage, both triangles) from its svec sv: the inverse of :func:`_svec`."""
+    r = 1.0 / _SQRT2
+    for b in range(blk.shape[0]):
+        k, o, u = blk[b, 0], blk[b, 1], blk[b, 3]
+        for p in range(k):
+            X[o + p * k + p] = sv[u]
+            u += 1
+            for q in range(p + 1, k):
+                t = r * sv[u]
+                X[o + p * k + q] = t
+                X[o + q * k + p] = t
+                u += 1
 
 
 @njit(**_JIT)
@@ -761,7 +794,7 @@ def _cho_solve(Lm, dm, b, x, n):
 
 
 @njit(**_JIT)
-def _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, r3, rc, rt,
+def _lin_solve(Bm, blk, s1, s2, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, r3, rc, rt,
                D, Dr, tmpn, u, dy, Sh, Zh):
     """The linearised embedding, solved for (dy, Shat, Zhat) (returns dtau, dkappa):
 
@@ -776,7 +809,8 @@ def _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, r3, r
         D[j] = rc[j] * inv_lsum[j]
         Dr[j] = D[j] - r2h[j]
         hd += hh[j] * Dr[j]
-    tmpn[:] = np.dot(Bm, Dr)
+    _svec(blk, Dr, s1)
+    tmpn[:] = np.dot(Bm, s1)
     for i in range(n):
         tmpn[i] -= r1[i]
     _cho_solve(Lm, dm, tmpn, u, n)
@@ -787,7 +821,8 @@ def _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, r3, r
     dtau = (cu - b2) / den
     for i in range(n):
         dy[i] = u[i] - v[i] * dtau
-    Sh[:] = np.dot(dy, Bm)
+    s2[:] = np.dot(dy, Bm)
+    _smat(blk, s2, Sh)
     for j in range(D.size):
         Sh[j] += hh[j] * dtau + r2h[j]
         Zh[j] = D[j] - Sh[j]
@@ -897,8 +932,12 @@ def _init_scaling(blk, S, Z, lam, Ri, Wk, wv):
 
 @njit(**_JIT)
 def _schur(blk, fptr, fa, fc, fv, Ri, RiT, ybuf, act, Bm, M, Lm, dm):
-    """Bm = [vec P_i] (n x N), P_i = R^-1 F_i R^-T, and the Jacobi-scaled Cholesky factor
-    (Lm, dm) of M = Bm Bm^T. Returns 0, or _SINGULAR / _NOTPD.
+    """Bm = [svec P_i] (n x Ns), P_i = R^-1 F_i R^-T, and the Jacobi-scaled Cholesky factor
+    (Lm, dm) of M = Bm Bm^T = [<P_i, P_j>]. Returns 0, or _SINGULAR / _NOTPD.
+
+    svec: the upper triangle row by row, off-diagonal entries times sqrt 2, so that
+    svec(X) . svec(Y) = <X, Y> (:func:`_svec`): half the length of the full blocks for the
+    largest product of an iteration (B B^T) and the Newton solves' B products.
 
     Per block: Y = [F_i R^-T] for the unknowns active on the block, accumulated from the
     sparse F_i along contiguous rows of R^-T, then P_i = R^-1 (F_i R^-T) for all of them in one
@@ -933,11 +972,16 @@ def _schur(blk, fptr, fa, fc, fv, Ri, RiT, ybuf, act, Bm, M, Lm, dm):
                 for p in range(k):
                     Y[c_, base + p] += val * rt[a_, p]
         Q = np.dot(Rib, Y)                        # Q[p, t k + q] = P_t[p, q]
+        so = blk[b, 3]
         for t in range(nact):
             i = act[t]
+            u = so
             for p in range(k):
-                for q in range(k):
-                    Bm[i, o + p * k + q] = Q[p, t * k + q]
+                Bm[i, u] = Q[p, t * k + p]
+                u += 1
+                for q in range(p + 1, k):
+                    Bm[i, u] = _SQRT2 * Q[p, t * k + q]
+                    u += 1
     M[:, :] = np.dot(Bm, Bm.T)
     # Jacobi scaling before Cholesky keeps the pivots in range
     for i in range(n):
@@ -1024,9 +1068,11 @@ def _update_scaling(blk, alpha, lam, Sh, Zh, Ri, lam_new, Ri_new, Wk, wv, cnt):
     return 0.0
 
 
-def _ws_size(n, N, nu, kmax):
-    """Length of the float workspace of :func:`_hsd` (carved there in the same order)."""
-    return 8 * kmax * kmax + 4 * kmax + n * N + n * kmax * kmax + 2 * n * n + 2 * nu + 13 * n + 24 * N
+def _ws_size(n, N, nu, kmax, Ns):
+    """Length of the float workspace of :func:`_hsd` (carved there in the same order; Ns: the
+    length of the svec vectors, sum of k (k + 1) / 2)."""
+    return (8 * kmax * kmax + 4 * kmax + n * Ns + n * kmax * kmax + 2 * n * n + 2 * nu + 13 * n
+            + 24 * N + 3 * Ns)
 
 
 def _workspace_views(data):
@@ -1034,8 +1080,10 @@ def _workspace_views(data):
     after a solve stopped at iteration j the workspace holds that iterate's state)."""
     blk = data.blk
     n, N, nu, kmax = data.c.size, data.perm.size, data.nu, int(blk[:, 0].max())
-    sizes = [("Wk", (8, kmax, kmax)), ("wv", (4, kmax)), ("Bm", (n, N)), ("ybuf", (n * kmax * kmax,)),
-             ("M", (n, n)), ("Lm", (n, n)), ("lam", (nu,)), ("lam_new", (nu,)), ("vn", (13, n)), ("vN", (24, N))]
+    Ns = int((blk[:, 0] * (blk[:, 0] + 1) // 2).sum())
+    sizes = [("Wk", (8, kmax, kmax)), ("wv", (4, kmax)), ("Bm", (n, Ns)), ("ybuf", (n * kmax * kmax,)),
+             ("M", (n, n)), ("Lm", (n, n)), ("lam", (nu,)), ("lam_new", (nu,)), ("vn", (13, n)), ("vN", (24, N)),
+             ("vS", (3, Ns))]
     out, o = {}, 0
     for name, shape in sizes:
         size = int(np.prod(shape))
@@ -1047,6 +1095,8 @@ def _workspace_views(data):
     for i, name in enumerate("RiT Ri Ri_new eye S Z Zb Zw rp hh rph lam2 inv_lsum inv_sqrt D Dr "
                              "Sh Zh Sh2 Zh2 rc r2 r2h dZ".split()):
         out[name] = out["vN"][i]
+    for i, name in enumerate("hs s1 s2".split()):
+        out[name] = out["vS"][i]
     return out
 
 
@@ -1068,8 +1118,10 @@ def _hsd(blk, nu, Gs, GTs, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
     n = c.size
     N = hi.size
     kmax = 1
+    Ns = 0
     for b in range(nb):
         kmax = max(kmax, blk[b, 0])
+        Ns += blk[b, 0] * (blk[b, 0] + 1) // 2
     # workspace: views into ws (allocated once per form by _prepare, see _ws_size): inactive
     # entries of Bm and the off-diagonal entries of lam2 and eye stay zero from its allocation
     o_ = 0
@@ -1077,8 +1129,8 @@ def _hsd(blk, nu, Gs, GTs, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
     o_ += 8 * kmax * kmax
     wv = ws[o_:o_ + 4 * kmax].reshape((4, kmax))
     o_ += 4 * kmax
-    Bm = ws[o_:o_ + n * N].reshape((n, N))
-    o_ += n * N
+    Bm = ws[o_:o_ + n * Ns].reshape((n, Ns))
+    o_ += n * Ns
     ybuf = ws[o_:o_ + n * kmax * kmax]
     o_ += n * kmax * kmax
     M = ws[o_:o_ + n * n].reshape((n, n))
@@ -1093,6 +1145,9 @@ def _hsd(blk, nu, Gs, GTs, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
     o_ += 13 * n
     vN = ws[o_:o_ + 24 * N].reshape((24, N))
     o_ += 24 * N
+    vS = ws[o_:o_ + 3 * Ns].reshape((3, Ns))
+    o_ += 3 * Ns
+    hs, s1, s2 = vS[0], vS[1], vS[2]
     dm, y, yb, yw, GtZ, rd, cmg, v, tmpn, u, dy, dy2, r1 = (vn[0], vn[1], vn[2], vn[3], vn[4], vn[5],
                                                            vn[6], vn[7], vn[8], vn[9], vn[10], vn[11], vn[12])
     RiT, Ri, Ri_new, eye, S, Z, Zb, Zw = vN[0], vN[1], vN[2], vN[3], vN[4], vN[5], vN[6], vN[7]
@@ -1193,7 +1248,8 @@ def _hsd(blk, nu, Gs, GTs, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
             status = code
             break
         _scaled(blk, Ri, RiT, lam, hi, rp, hh, rph, lam2, inv_lsum, inv_sqrt, Wk[0])
-        cmg[:] = np.dot(Bm, hh)                 # g = B h_scaled
+        _svec(blk, hh, hs)
+        cmg[:] = np.dot(Bm, hs)                 # g = B h_scaled
         for i in range(n):
             tmpn[i] = cmg[i] + c[i]
             cmg[i] = c[i] - cmg[i]
@@ -1206,7 +1262,7 @@ def _hsd(blk, nu, Gs, GTs, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
         for j in range(N):
             r2h[j] = -rph[j]
             rc[j] = -lam2[j]
-        dtau, dkap = _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, -rg,
+        dtau, dkap = _lin_solve(Bm, blk, s1, s2, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, -rg,
                                 rc, -tau * kappa, D, Dr, tmpn, u, dy, Sh, Zh)
         a_aff = _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa, 1.0, Wk, wv, cnt)
         # a_aff rounded down to a multiple of 1/8 (what the 3-step bisection of the numpy
@@ -1227,7 +1283,7 @@ def _hsd(blk, nu, Gs, GTs, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
             r2[j] = f1 * rp[j]
             r2h[j] = f1 * rph[j]
         r3 = f1 * rg
-        dtau, dkap = _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, r3,
+        dtau, dkap = _lin_solve(Bm, blk, s1, s2, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h, r3,
                                 rc, rt, D, Dr, tmpn, u, dy, Sh, Zh)
         alpha = min(1.0, step * _step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa,
                                              1.0 / step, Wk, wv, cnt))
@@ -1236,7 +1292,7 @@ def _hsd(blk, nu, Gs, GTs, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
             # warm starts: alpha ~ 0.01 against a_aff ~ 0.6); then try the direction without it
             for j in range(N):
                 rc[j] = -lam2[j] + sigma * mu * eye[j]
-            dtau2, dkap2 = _lin_solve(Bm, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h,
+            dtau2, dkap2 = _lin_solve(Bm, blk, s1, s2, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h,
                                       r3, rc, -tau * kappa + sigma * mu, D, Dr, tmpn, u, dy2, Sh2, Zh2)
             a2 = min(1.0, step * _step_length(blk, Sh2, Zh2, inv_sqrt, dtau2, dkap2, tau, kappa,
                                               1.0 / step, Wk, wv, cnt))
