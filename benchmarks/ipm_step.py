@@ -187,7 +187,7 @@ def profile_kernel(form, states, j=6, reps=300):
         blk, data.fptr, data.fa, data.fc, data.fv, w["Ri"], w["RiT"], w["ybuf"], act, w["Bm"], w["M"],
         w["Lm"], w["dm"]), reps)
     sec["scaled h and residual, lam factors"] = _min_time(lambda: m._scaled(
-        blk, w["Ri"], w["RiT"], w["lam"], hi, w["rp"], w["hh"], w["rph"], w["lam2"], w["inv_lsum"],
+        blk, w["Ri"], w["lam"], hi, w["rp"], w["hh"], w["rph"], w["lam2"], w["inv_lsum"],
         w["inv_sqrt"], Wk[0]), reps)
     c = data.c
     m._svec(blk, w["hh"], w["hs"])

@@ -606,28 +606,41 @@ def _matmul(A, B, out, k):
 
 
 @njit(**_JIT)
-def _scale(Ri, RiT, X, out, tmp, k):
-    """out = Ri X Ri^T (symmetric X; RiT = Ri^T)."""
-    _matmul(Ri, X, tmp, k)
-    _matmul(tmp, RiT, out, k)
-    _symmetrise(out, k)
-
-
-@njit(**_JIT)
-def _unscale(Ri, RiT, X, out, tmp, k):
-    """out = Ri^T X Ri (symmetric X; RiT = Ri^T)."""
-    _matmul(X, Ri, tmp, k)
-    _matmul(RiT, tmp, out, k)
-    _symmetrise(out, k)
-
-
-@njit(**_JIT)
-def _symmetrise(X, k):
+def _congruence(A, X, out, tmp, k):
+    """out = A X A^T for a symmetric X: tmp = A X, then only the upper triangle of tmp A^T
+    (rows of tmp against rows of A, both contiguous), mirrored: exactly symmetric, 3/4 of the
+    two full products."""
+    _matmul(A, X, tmp, k)
     for p in range(k):
-        for q in range(p + 1, k):
-            t = 0.5 * (X[p, q] + X[q, p])
-            X[p, q] = t
-            X[q, p] = t
+        for q in range(p, k):
+            t = 0.0
+            for r in range(k):
+                t += tmp[p, r] * A[q, r]
+            out[p, q] = t
+            out[q, p] = t
+
+
+@njit(**_JIT)
+def _gram(A, c, out, k):
+    """out = c A A^T (the congruence of c I)."""
+    for p in range(k):
+        for q in range(p, k):
+            t = 0.0
+            for r in range(k):
+                t += A[p, r] * A[q, r]
+            out[p, q] = c * t
+            out[q, p] = c * t
+
+
+@njit(**_JIT)
+def _multiple_of_identity(X, k):
+    """(True, c) if the k x k X is c I, else (False, 0)."""
+    c = X[0, 0]
+    for p in range(k):
+        for q in range(k):
+            if X[p, q] != (c if p == q else 0.0):
+                return False, 0.0
+    return True, c
 
 
 @njit(**_JIT)
@@ -999,15 +1012,19 @@ def _schur(blk, fptr, fa, fc, fv, Ri, RiT, ybuf, act, Bm, M, Lm, dm):
 
 
 @njit(**_JIT)
-def _scaled(blk, Ri, RiT, lam, hi, rp, hh, rph, lam2, inv_lsum, inv_sqrt, W):
+def _scaled(blk, Ri, lam, hi, rp, hh, rph, lam2, inv_lsum, inv_sqrt, W):
     """h and the primal residual in the scaled space, and the elementwise factors of lam."""
     for b in range(blk.shape[0]):
         k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
         kk = k * k
         Rib = Ri[o:o + kk].reshape((k, k))
-        RiTb = RiT[o:o + kk].reshape((k, k))
-        _scale(Rib, RiTb, hi[o:o + kk].reshape((k, k)), hh[o:o + kk].reshape((k, k)), W, k)
-        _scale(Rib, RiTb, rp[o:o + kk].reshape((k, k)), rph[o:o + kk].reshape((k, k)), W, k)
+        hb = hi[o:o + kk].reshape((k, k))
+        iso, cb = _multiple_of_identity(hb, k)
+        if iso:             # h = -margin I on (13c), (13d): R^-1 h R^-T = -margin R^-1 R^-T
+            _gram(Rib, cb, hh[o:o + kk].reshape((k, k)), k)
+        else:
+            _congruence(Rib, hb, hh[o:o + kk].reshape((k, k)), W, k)
+        _congruence(Rib, rp[o:o + kk].reshape((k, k)), rph[o:o + kk].reshape((k, k)), W, k)
         isq = W[1]                          # lam^-1/2 (W is kmax x kmax scratch)
         for p in range(k):
             isq[p] = 1.0 / np.sqrt(lam[lo + p])
@@ -1247,7 +1264,7 @@ def _hsd(blk, nu, Gs, GTs, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
         if code != 0:
             status = code
             break
-        _scaled(blk, Ri, RiT, lam, hi, rp, hh, rph, lam2, inv_lsum, inv_sqrt, Wk[0])
+        _scaled(blk, Ri, lam, hi, rp, hh, rph, lam2, inv_lsum, inv_sqrt, Wk[0])
         _svec(blk, hh, hs)
         cmg[:] = np.dot(Bm, hs)                 # g = B h_scaled
         for i in range(n):
@@ -1319,8 +1336,9 @@ def _hsd(blk, nu, Gs, GTs, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
         for b in range(nb):
             k, o = blk[b, 0], blk[b, 1]
             kk = k * k
-            _unscale(Ri[o:o + kk].reshape((k, k)), RiT[o:o + kk].reshape((k, k)),
-                     Zh[o:o + kk].reshape((k, k)), dZ[o:o + kk].reshape((k, k)), Wk[0], k)
+            # dZ = R^-T Zhat R^-1
+            _congruence(RiT[o:o + kk].reshape((k, k)), Zh[o:o + kk].reshape((k, k)),
+                        dZ[o:o + kk].reshape((k, k)), Wk[0], k)
         for j in range(N):
             Z[j] += alpha * dZ[j]
         for i in range(n):
