@@ -21,7 +21,8 @@ RawResult. The method:
   Z additively (the residuals fall by the factor the Newton step aims for);
 * the **Schur complement** ``M_ij = <P_i, P_j>``, ``P_i = R^-1 F_i R^-T`` (F_i the block
   columns of G): ``R^-1 F_i`` from the sparse F_i, then one BLAS product per block for all its
-  unknowns, and ``M = B B^T`` (B = [vec P_i]) by BLAS; Cholesky after Jacobi scaling;
+  unknowns, and ``M = B B^T`` (B = [svec P_i], upper triangles with off-diagonals times sqrt 2:
+  half the columns of full storage) by BLAS; Cholesky after Jacobi scaling;
 * **Mehrotra's predictor-corrector** (sigma = (1 - alpha_affine)^3, second-order correction in
   the scaled space; when the correction blocks the step, the plain centred direction is tried);
   exact step lengths: a Cholesky test of ``I + a lam^-1/2 dX lam^-1/2`` per block, and for the
@@ -37,8 +38,9 @@ RawResult. The method:
   form's first solve starts from the full form's last point.
 
 On the CSTR closed loop of benchmarks/ipm_step.py (2026-12-15): 9 warm / 18 cold iterations,
-~0.2 ms per iteration (~40 % of it the per-block eigen-decompositions of the NT update),
-2.4 ms per warm step with sdmpc's Python around it; benchmarks/README.md has the profile. The
+~0.16 ms per iteration (~45 % of it the NT scaling update with its per-block
+eigen-decompositions), 2.2 ms per warm step with sdmpc's Python around it;
+benchmarks/README.md has the profile. The
 first solve in a fresh environment compiles the kernel (~30 s; numba caches it in
 __pycache__). A backend instance holds its workspace (``_Data.ws``): one solve at a time per
 instance.
