@@ -222,3 +222,44 @@ def test_compiled_linear_algebra():
             np.testing.assert_allclose(Tinv.T @ Z @ Tinv, np.diag(lam), rtol=0, atol=1e-9 * lam.max())
             np.testing.assert_allclose(np.sort(lam ** 2), np.sort(np.linalg.eigvals(S @ Z).real),
                                        rtol=1e-6, atol=1e-12 * lam.max() ** 2)
+
+
+def test_compiled_block_products():
+    """The kernel's svec storage and congruences against numpy: svec keeps inner products and
+    inverts exactly, A X A^T and c A A^T match, and the identity-multiple test is exact."""
+    from sdmpc.backends import ipm_ as m
+
+    rng = np.random.default_rng(7)
+    sizes = [3, 10, 12, 1]
+    blk, o, lo, so = [], 0, 0, 0
+    for k in sizes:
+        blk.append((k, o, lo, so))
+        o, lo, so = o + k * k, lo + k, so + k * (k + 1) // 2
+    blk = np.array(blk, dtype=np.int64)
+
+    def stacked_sym():
+        mats = [(lambda X: X + X.T)(rng.standard_normal((k, k))) for k in sizes]
+        return mats, np.concatenate([X.ravel() for X in mats])
+
+    (_, X), (_, Y) = stacked_sym(), stacked_sym()
+    sx, sy = np.zeros(so), np.zeros(so)
+    m._svec(blk, X, sx)
+    m._svec(blk, Y, sy)
+    assert abs(sx @ sy - X @ Y) <= 1e-12 * np.abs(X).sum() * np.abs(Y).max()
+    back = np.zeros(o)
+    m._smat(blk, sx, back)
+    np.testing.assert_allclose(back, X, rtol=0, atol=1e-14 * np.abs(X).max())
+    for k in (1, 3, 12):
+        A = rng.standard_normal((k, k))
+        S = (lambda Q: Q + Q.T)(rng.standard_normal((k, k)))
+        out, tmp = np.zeros((k, k)), np.zeros((k, k))
+        m._congruence(A, S, out, tmp, k)
+        np.testing.assert_allclose(out, A @ S @ A.T, rtol=0, atol=1e-12 * np.abs(A @ S @ A.T).max())
+        assert np.array_equal(out, out.T)
+        m._gram(A, -2.5, out, k)
+        np.testing.assert_allclose(out, -2.5 * A @ A.T, rtol=0, atol=1e-12 * np.abs(A @ A.T).max())
+        assert m._multiple_of_identity(-3.0 * np.eye(k), k) == (True, -3.0)
+        if k > 1:
+            E = -3.0 * np.eye(k)
+            E[0, k - 1] = 1e-300
+            assert m._multiple_of_identity(E, k)[0] is False
