@@ -4,8 +4,9 @@ Independent of sdmpc's CasADi assembly (:mod:`sdmpc.formulation.lmi`) and of its
 the blocks (13a)-(13d) are composed with ``cp.bmat`` from the problem's matrices, with the
 measured state as a constant. Two uses:
 
-* a cross-check of the formulation: the optimal ε of this model equals the ConicForm's
-  (tests/test_reference.py, CSTR at two states);
+* a cross-check of the formulation: the optimal ε of this model equals the ConicForm's and
+  its optimum passes sdmpc's certificate (tests/test_reference.py: CSTR at two states, the
+  pendulum);
 * the "new user" reference of ``benchmarks/ipm_step.py``: the problem built, compiled and
   solved anew for every state, as someone without sdmpc would do it.
 

@@ -84,11 +84,11 @@ class ConicForm:
                                          for i in idx]))
             for k, idx in sorted(groups.items())
         ]
-        # index pairs of M's stored triangle, for unpack (on every solve's hot path)
         # G^T as CSR once: the certificate's dual residual G^T Z is on every solve's path, and
         # scipy's G.T builds a new matrix object per call (~15 us)
         self._GT = self.G.T.tocsr()
-        # (problem None: a hand-made conic program of the backend tests, nothing to unpack)
+        # index pairs of M's stored triangle, for unpack (also on every solve's path); problem
+        # None: a hand-made conic program of the backend tests, nothing to unpack
         self._tril = np.tril_indices(self.problem.n) if self.problem is not None else ()
 
     # ---------------------------------------------------------------- sizes
