@@ -7,7 +7,12 @@ cost against the certified bound gamma(t0), the largest constraint value between
 number of fallbacks to the previous (K, P), and the controller time, and writes a PNG with the
 states, the inputs with their bounds, the sampling instants and gamma(t_k).
 
-    python examples/cstr_online.py [--seeds 3] [--t-final 3] [--backend clarabel] [--out cstr_online.png] [--dpi 120]
+    python examples/cstr_online.py [--seeds 3] [--t-final 3] [--backend ipm] [--cold] [--out cstr_online.png] [--dpi 120]
+
+The default backend is sdmpc's own interior point, warm-started from the previous step
+(``--cold`` switches warm starts off); ``--backend clarabel`` shows the on-line MPC's fallback
+at work: Clarabel fails on some of the large-temperature states of these runs, and the
+controller keeps the previous certified (K, P).
 """
 from __future__ import annotations
 
@@ -24,7 +29,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3, help="number of seeded runs (seeds 0..N-1)")
     ap.add_argument("--t-final", type=float, default=3.0, help="simulated time in seconds")
-    ap.add_argument("--backend", default="clarabel")
+    ap.add_argument("--backend", default="ipm", help="an sdmpc backend or chain, e.g. ipm, clarabel, clarabel+cvxopt")
+    ap.add_argument("--cold", action="store_true", help="no warm starts from the previous step's solution")
     ap.add_argument("--out", default="cstr_online.png", help="PNG to write")
     ap.add_argument("--dpi", type=int, default=120, help="resolution of the PNG")
     args = ap.parse_args(argv)
@@ -33,7 +39,7 @@ def main(argv=None):
 
     ex = sdmpc.examples.cstr()
     p = ex.problem
-    ctrl = sdmpc.OnlineMPC(p, backend=args.backend)       # formulated and set up once
+    ctrl = sdmpc.OnlineMPC(p, backend=args.backend, warm_start=not args.cold)   # set up once
     sim = Simulator(p)                                     # integrator built once
     sampling = UniformSampling(ex.delta_min, p.delta_max)
     runs = []
