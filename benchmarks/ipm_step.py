@@ -16,8 +16,10 @@ with ``sdmpc.sim.simulate`` and ``OnlineMPC(backend="ipm", warm_start=True)``:
   (:func:`sdmpc.reference.theorem1_cvxpy`, the state a constant), built, compiled and solved by
   Clarabel for every state, plus the gain: what a new user without sdmpc writes and pays.
 
-"solve + gain" is the step's wall time without sdmpc's numpy certificate (timed separately:
-``certify`` on the same result); for the CVXPY rows there is no certificate. Every method solves
+"solve + gain" is the step's wall time without sdmpc's numpy certificate (timed inside the same
+call: ``LMISolution.certificate_time``; until 2026-12-15 the certificate was re-run separately
+on the result, with a warm cache, which left ~0.1 ms of the in-call certificate in "solve +
+gain"); for the CVXPY rows there is no certificate. Every method solves
 each state ``--repeats`` times (default 3; warm starts from the same previous point each time)
 and keeps the minimum; all methods run on a state before the next one (interleaved), and the
 table shows the median over the states. Prints medians,
@@ -68,15 +70,7 @@ def time_backend(solver, form, states, repeats=1):
             t = time.perf_counter()
             sol = solver.solve(x)
             wall = time.perf_counter() - t
-            theta, _ = form.theta(x)
-            h = form.rhs(theta)
-            t = time.perf_counter()
-            if sol.y is not None:
-                f = form.relaxed if sol.relaxed else form
-                hh = h[form.relaxed_index] if sol.relaxed else h
-                Z = None if sol.Z is None else (sol.Z[form.relaxed_index] if sol.relaxed else sol.Z)
-                certify(f, sol.y, hh, Z)
-            cert = time.perf_counter() - t
+            cert = sol.certificate_time      # sdmpc's numpy certificate inside this very call
             best, best_cert = min(best, wall - cert), min(best_cert, cert)
         yield best, best_cert, sol.iterations, sol.eps, sol.status
 

@@ -10,7 +10,8 @@ Per variant (``OnlineMPC(problem, backend, **options)``, solver set up once):
 
 * step      - the whole controller call (its record's ``time``): solve + certificate + gain;
 * solver    - the backend's own reported solve time (``solve_time``);
-* cert      - sdmpc's numpy certificate and status rule (``LMISolution.certificate_time``);
+* cert      - sdmpc's numpy certificate (``LMISolution.certificate_time``; until 2026-12-15 it
+              also counted the status rule and the gain, ~20 us);
 * ratio     - median over steps of (step - cert) / solver: the controller's overhead factor
               (target <= 1.1: formulation and solver data are never rebuilt per step);
 * iters, status counts, and the certified eps at x0 against the pinned 2079.3077 (cold, and

@@ -1,6 +1,7 @@
 """The result of one solve of Theorem 1, with its numpy certificate and the status rule."""
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,7 +60,8 @@ class LMISolution:
     solve_time: float = float("nan")
     setup_time: float = float("nan")
     wall_time: float = float("nan")
-    certificate_time: float = float("nan")   # seconds spent in sdmpc's numpy certificate
+    certificate_time: float = float("nan")   # seconds in sdmpc's numpy certificate (certify or
+                                             # check_farkas) of this solve, set by make_solution
     scale: float = float("nan")
     relaxed: bool = False
     farkas: FarkasEvidence | None = None
@@ -96,7 +98,9 @@ def make_solution(form, raw: RawResult, h: np.ndarray, scale: float, x: np.ndarr
         sol.relaxed = True
         sol.notes.append("solved without the inactive constraint rows (13b); all rows verified afterwards")
     if raw.outcome == "infeasible":
+        t0 = time.perf_counter()
         ev = check_farkas(form, h, raw.Z)
+        sol.certificate_time = time.perf_counter() - t0
         sol.farkas = ev
         if ev.verified:
             sol.status = "infeasible"
@@ -109,7 +113,9 @@ def make_solution(form, raw: RawResult, h: np.ndarray, scale: float, x: np.ndarr
     if raw.y is None:
         sol.notes.append(f"solver returned no solution ({raw.solver_status})")
         return sol
+    t0 = time.perf_counter()
     cert = certify(form, raw.y, h, raw.Z)
+    sol.certificate_time = time.perf_counter() - t0
     sol.certificate = cert
     sol.max_violation = cert.max_violation
     sol.worst_block = cert.worst_block

@@ -78,7 +78,7 @@ class OnlineMPC:
     applied), ``K``, ``P`` (the applied gain and cost matrix), ``V`` (x^T P x), ``status, certified, max_violation,
     scaled_violation, gap, worst_block, solver_status, iterations, solve_time`` (the solver's
     own time), ``wall_time`` (solve incl. certificate), ``certificate_time`` (sdmpc's numpy
-    certificate and status rule alone), ``time`` (the whole call), ``relaxed``,
+    certificate alone), ``time`` (the whole call), ``relaxed``,
     ``accepted``, ``fallback``, ``fallback_reason``, ``in_ellipsoid`` (for a fallback: whether
     x^T P_prev x <= gamma_prev (1 + ELLIPSOID_TOL), the premise of the feasibility argument),
     ``notes``).
