@@ -646,6 +646,15 @@ def _multiple_of_identity(X, k):
 
 
 @njit(**_JIT)
+def _identity_multiples(blk, hi, out):
+    """out[b] = c where block b of h is c I, else NaN: once per solve (h is fixed in a solve)."""
+    for b in range(blk.shape[0]):
+        k, o = blk[b, 0], blk[b, 1]
+        iso, c = _multiple_of_identity(hi[o:o + k * k].reshape((k, k)), k)
+        out[b] = c if iso else np.nan
+
+
+@njit(**_JIT)
 def _eig_bounds(A, W, d, e, v, w, k):
     """(smallest, largest) eigenvalue of the symmetric k x k A (tridiagonalisation without
     vectors, then bisection on Sturm counts to 1e-12 of the Gershgorin interval)."""
@@ -1014,18 +1023,17 @@ def _schur(blk, fptr, fa, fc, fv, Ri, RiT, ybuf, act, Bm, M, Lm, dm):
 
 
 @njit(**_JIT)
-def _scaled(blk, Ri, lam, hi, rp, hh, rph, lam2, inv_lsum, inv_sqrt, W):
-    """h and the primal residual in the scaled space, and the elementwise factors of lam."""
+def _scaled(blk, Ri, lam, hi, hiso, rp, hh, rph, lam2, inv_lsum, inv_sqrt, W):
+    """h and the primal residual in the scaled space, and the elementwise factors of lam.
+    hiso[b] = c where block b of h is c I (:func:`_identity_multiples`), else NaN."""
     for b in range(blk.shape[0]):
         k, o, lo = blk[b, 0], blk[b, 1], blk[b, 2]
         kk = k * k
         Rib = Ri[o:o + kk].reshape((k, k))
-        hb = hi[o:o + kk].reshape((k, k))
-        iso, cb = _multiple_of_identity(hb, k)
-        if iso:             # h = -margin I on (13c), (13d): R^-1 h R^-T = -margin R^-1 R^-T
-            _gram(Rib, cb, hh[o:o + kk].reshape((k, k)), k)
+        if hiso[b] == hiso[b]:      # h = -margin I on (13c), (13d): R^-1 h R^-T = -margin R^-1 R^-T
+            _gram(Rib, hiso[b], hh[o:o + kk].reshape((k, k)), k)
         else:
-            _congruence(Rib, hb, hh[o:o + kk].reshape((k, k)), W, k)
+            _congruence(Rib, hi[o:o + kk].reshape((k, k)), hh[o:o + kk].reshape((k, k)), W, k)
         _congruence(Rib, rp[o:o + kk].reshape((k, k)), rph[o:o + kk].reshape((k, k)), W, k)
         isq = W[1]                          # lam^-1/2 (W is kmax x kmax scratch)
         for p in range(k):
@@ -1174,6 +1182,8 @@ def _hsd(blk, nu, Gs, GTs, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
     Sh, Zh, Sh2, Zh2, rc, r2, r2h, dZ = vN[16], vN[17], vN[18], vN[19], vN[20], vN[21], vN[22], vN[23]
     act = np.empty(n, dtype=np.int64)
     cnt = np.zeros(3, dtype=np.int64)
+    hiso = np.empty(nb)
+    _identity_multiples(blk, hi, hiso)
     for b in range(nb):
         k, o = blk[b, 0], blk[b, 1]
         for p in range(k):
@@ -1266,7 +1276,7 @@ def _hsd(blk, nu, Gs, GTs, fptr, fa, fc, fv, c, hi, Gpinv, y0, Z0, mode, fpar, i
         if code != 0:
             status = code
             break
-        _scaled(blk, Ri, lam, hi, rp, hh, rph, lam2, inv_lsum, inv_sqrt, Wk[0])
+        _scaled(blk, Ri, lam, hi, hiso, rp, hh, rph, lam2, inv_lsum, inv_sqrt, Wk[0])
         _svec(blk, hh, hs)
         cmg[:] = np.dot(Bm, hs)                 # g = B h_scaled
         for i in range(n):
