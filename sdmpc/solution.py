@@ -61,7 +61,8 @@ class LMISolution:
     setup_time: float = float("nan")
     wall_time: float = float("nan")
     certificate_time: float = float("nan")   # seconds in sdmpc's numpy certificate (certify or
-                                             # check_farkas) of this solve, set by make_solution
+                                             # check_farkas) of this solve; make_solution sets it
+                                             # (0 when no certificate ran)
     scale: float = float("nan")
     relaxed: bool = False
     farkas: FarkasEvidence | None = None
@@ -93,7 +94,8 @@ def make_solution(form, raw: RawResult, h: np.ndarray, scale: float, x: np.ndarr
     """Apply the status rule of design.md to a backend's raw result."""
     sol = LMISolution(status="failed", backend=backend, x=np.array(x, dtype=float),
                       solver_status=raw.solver_status, iterations=raw.iterations,
-                      solve_time=raw.solve_time, scale=scale, y=raw.y, Z=raw.Z)
+                      solve_time=raw.solve_time, scale=scale, y=raw.y, Z=raw.Z,
+                      certificate_time=0.0)
     if raw.info.get("relaxed"):
         sol.relaxed = True
         sol.notes.append("solved without the inactive constraint rows (13b); all rows verified afterwards")

@@ -136,22 +136,16 @@ class Backend:
                 raw.Z = Z
                 raw.info["relaxed"] = True
                 cand = make_solution(form, raw, h, s, x, self.name)
-                cert_time = _certificate_seconds(cand)
+                cert_time = cand.certificate_time
                 if cand.status in ("optimal", "infeasible"):
                     sol = cand
         if sol is None:
             raw = self._run(self._data, form, h)
             sol = make_solution(form, raw, h, s, x, self.name)
-            cert_time += _certificate_seconds(sol)
+            cert_time += sol.certificate_time
         sol.setup_time = self.setup_time
         sol.wall_time = time.perf_counter() - t0
         # seconds in sdmpc's numpy certificates of this call (both forms when the relaxed one was
         # tried first), reported apart from the solver's time and the gain (benchmarks/)
         sol.certificate_time = cert_time
         return sol
-
-
-def _certificate_seconds(sol: LMISolution) -> float:
-    """The certificate time make_solution recorded (0 when it ran no certificate)."""
-    t = sol.certificate_time
-    return t if t == t else 0.0
