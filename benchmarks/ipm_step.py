@@ -50,12 +50,12 @@ from offline_lookup import cvxpy_problem  # noqa: E402  (the same CVXPY model, n
 PINNED_X0 = 2079.3077      # tests/test_regression_eps.py (clarabel and cvxopt agree to 1e-8)
 
 
-def gain(form, yv):
-    M, L, _, _ = form.unpack(yv)
+def gain(M, L):
+    """K = L M^-1 (M symmetric)."""
     return np.linalg.solve(M, L.T).T
 
 
-def time_backend(solver, form, states, repeats=1):
+def time_backend(solver, states, repeats=1):
     """Per state: (solve + gain) wall time, certificate time, iterations, eps, status.
 
     Each state is solved ``repeats`` times and the minimum kept; a warm-started solver restarts
@@ -109,10 +109,9 @@ def time_cvxpy(form, states, parametric, repeats=1, paper=False):
                     warnings.simplefilter("ignore")
                     prob.solve(solver="CLARABEL", **opts)
                 if paper:
-                    ok = v["M"].value is not None
-                    K = np.linalg.solve(v["M"].value, v["L"].value.T).T if ok else None
+                    K = gain(v["M"].value, v["L"].value) if v["M"].value is not None else None
                 else:
-                    K = gain(form, y.value) if y.value is not None else None
+                    K = gain(*form.unpack(y.value)[:2]) if y.value is not None else None
             except cp.error.SolverError:
                 K = None
             wall = min(wall, time.perf_counter() - t)
@@ -180,8 +179,10 @@ def profile_kernel(form, states, j=6, reps=300):
     sec["Schur complement (P_i, B B^T, Cholesky)"] = _min_time(lambda: m._schur(
         blk, data.fptr, data.fa, data.fc, data.fv, w["Ri"], w["RiT"], w["ybuf"], act, w["Bm"], w["M"],
         w["Lm"], w["dm"]), reps)
+    hiso = np.empty(len(blk))
+    m._identity_multiples(blk, hi, hiso)
     sec["scaled h and residual, lam factors"] = _min_time(lambda: m._scaled(
-        blk, w["Ri"], w["lam"], hi, w["rp"], w["hh"], w["rph"], w["lam2"], w["inv_lsum"],
+        blk, w["Ri"], w["lam"], hi, hiso, w["rp"], w["hh"], w["rph"], w["lam2"], w["inv_lsum"],
         w["inv_sqrt"], Wk[0]), reps)
     c = data.c
     m._svec(blk, w["hh"], w["hs"])
@@ -261,10 +262,10 @@ def main(argv=None):
     # machine then hit all methods alike), each state `repeats` times, minimum kept
     R = args.repeats
     gens = {
-        "ipm cold": time_backend(sdmpc.backends.get("ipm").setup(form), form, states, R),
-        "ipm warm": time_backend(sdmpc.backends.get("ipm").setup(form, warm_start=True), form, states, R),
-        "clarabel": time_backend(sdmpc.backends.get("clarabel").setup(form), form, states, R),
-        "cvxopt": time_backend(sdmpc.backends.get("cvxopt").setup(form), form, states, R),
+        "ipm cold": time_backend(sdmpc.backends.get("ipm").setup(form), states, R),
+        "ipm warm": time_backend(sdmpc.backends.get("ipm").setup(form, warm_start=True), states, R),
+        "clarabel": time_backend(sdmpc.backends.get("clarabel").setup(form), states, R),
+        "cvxopt": time_backend(sdmpc.backends.get("cvxopt").setup(form), states, R),
         "CVXPY-parametric": time_cvxpy(form, states, parametric=True, repeats=R),
         "CVXPY-naive": time_cvxpy(form, states, parametric=False, repeats=R),
         "CVXPY-paper": time_cvxpy(form, states, parametric=False, repeats=R, paper=True),
