@@ -25,6 +25,11 @@ def _rows(store):
     return {(int(r["run"]), r["controller"], r["backend"]): r for r in store.rows}
 
 
+def _csv_rows(out):
+    with (out / "runs.csv").open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def test_serial_campaign_is_deterministic_and_complete(spec, context, tmp_path):
     a = run_campaign(spec, tmp_path / "a", context=context)
     b = run_campaign(spec, tmp_path / "b", context=context)
@@ -104,3 +109,217 @@ def test_missing_dask_is_reported_not_a_crash(spec, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)     # import distributed -> ImportError
     with pytest.raises(ValueError, match=r"pip install 'sdmpc\[dask\]'"):
         run_campaign(spec, tmp_path / "nodask", workers=2)
+
+
+# ----------------------------------------------------------------------------- growth, duplicates, lock
+def test_a_campaign_grows_in_place_and_its_runs_do_not_depend_on_runs(spec, context, tmp_path):
+    small = CampaignSpec(**{**spec.__dict__, "runs": 2})
+    assert small.fingerprint() == spec.fingerprint()            # so the Dask keys agree too
+    assert [t.dask_key(small.fingerprint()) for t in small.tasks()] == \
+        [t.dask_key(spec.fingerprint()) for t in spec.tasks()[:len(small.tasks())]]
+    out = tmp_path / "grow"
+    first = run_campaign(small, out, context=context).path.read_text()
+    grown = run_campaign(spec, out, context=context)
+    assert grown.path.read_text().startswith(first)              # the finished runs untouched
+    fresh = _rows(run_campaign(spec, tmp_path / "fresh", context=context))
+    assert _rows(grown).keys() == fresh.keys()
+    for k, r in _rows(grown).items():
+        assert r["x0"] == fresh[k]["x0"] and r["J"] == fresh[k]["J"]
+    # a smaller --runs afterwards: nothing redone, nothing deleted, only its runs summarised
+    again = run_campaign(small, out, context=context)
+    assert len(again.rows) == len(spec.tasks()) and len(again.rows_for(small)) == len(small.tasks())
+
+
+def test_summary_counts_a_duplicated_run_once(spec, context, tmp_path):
+    rows = run_campaign(spec, tmp_path / "dup", context=context).rows
+    s = summarise(rows + rows[:3])
+    assert s.total == len(spec.tasks()) and s.duplicates == 3
+    assert sum(g["runs"] for g in s.groups) == len(spec.tasks())
+    assert any("3 duplicated rows" in line for line in s.lines())
+
+
+def test_a_locked_directory_is_refused_and_a_stale_lock_taken_over(spec, context, tmp_path):
+    import json
+    import os
+    import socket
+
+    from sdmpc.campaign import DirectoryLocked
+    from sdmpc.campaign.lock import DirectoryLock
+
+    out = tmp_path / "locked"
+    out.mkdir()
+    with DirectoryLock(out):           # another campaign running (flock: per open file, so in-process too)
+        with pytest.raises(DirectoryLocked, match=rf"in use by another campaign \(pid {os.getpid()} on host "
+                                                  rf"{socket.gethostname()}"):
+            run_campaign(spec, out, context=context)
+    assert not (out / "runs.csv").exists()
+    # a campaign killed with SIGKILL leaves its lock file, unlocked: the next one takes it over
+    dead = {"pid": 999999999, "host": socket.gethostname(), "started": 0.0}
+    (out / "campaign.lock").write_text(json.dumps(dead))
+    store = run_campaign(spec, out, context=context)
+    assert store.lock.stale == dead and len(store.rows) == len(spec.tasks())
+    assert not (out / "campaign.lock").exists()                  # released at the end
+
+
+def test_sigint_stores_finished_runs_and_releases_the_directory(spec, context, tmp_path):
+    from sdmpc.campaign import CampaignInterrupted
+
+    def interrupt(done, total):
+        if done == 3:
+            raise KeyboardInterrupt
+    out = tmp_path / "int"
+    with pytest.raises(CampaignInterrupted) as info:
+        run_campaign(spec, out, context=context, progress=interrupt)
+    assert info.value.stored == 3 and info.value.total == len(spec.tasks())
+    assert len(_csv_rows(out)) == 3
+    store = run_campaign(spec, out, context=context)              # not locked any more; resumes
+    keys = [(r["run"], r["controller"], r["backend"]) for r in _csv_rows(out)]
+    assert len(keys) == len(set(keys)) == len(spec.tasks())
+
+
+def test_an_unreachable_scheduler_fails_fast_with_a_clear_error(spec, tmp_path):
+    import time
+
+    pytest.importorskip("distributed")
+    from sdmpc.campaign import SchedulerUnreachable
+
+    t0 = time.perf_counter()
+    with pytest.raises(SchedulerUnreachable, match=r"no Dask scheduler answered at 'tcp://127.0.0.1:1' within 0.5 s"):
+        run_campaign(spec, tmp_path / "u", scheduler="tcp://127.0.0.1:1", scheduler_timeout=0.5)
+    assert time.perf_counter() - t0 < 5
+    with pytest.raises(ValueError, match="give one of the two"):
+        run_campaign(spec, tmp_path / "u", scheduler="tcp://127.0.0.1:1", workers=3)
+
+
+# ----------------------------------------------------------------------------- the command
+CLI_RUN = ["campaign", "--example", "inverted-pendulum", "--controllers", "offline", "--backends", "clarabel",
+           "--runs", "2", "--t-final", "0.3"]
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["--out", "{file}"], "--out '{file}' is an existing file"),
+    (["--workers", "3", "--scheduler", "tcp://127.0.0.1:1"], "--workers 3 starts a local cluster and --scheduler"),
+    (["--initial-states", "{empty}"], "--initial-states file '{empty}' holds no states"),
+    (["--initial-states", "{nan}"], "--initial-states file '{nan}': state 2 is not finite"),
+    (["--runs", "0"], "--runs must be a positive integer"),
+    (["--workers", "0"], "--workers must be a positive integer"),
+    (["--scheduler-timeout", "0"], "--scheduler-timeout must be a finite positive number"),
+    (["--scheduler", "tcp://127.0.0.1:1", "--scheduler-timeout", "0.5"],
+     "--scheduler: no Dask scheduler answered at 'tcp://127.0.0.1:1' within 0.5 s"),
+    (["--out", "{locked}"], "--out '{locked}' is in use by another campaign"),
+])
+def test_bad_campaign_input_exits_2_with_one_line_naming_the_argument(extra, fragment, tmp_path, capsys):
+    from sdmpc.campaign.lock import DirectoryLock
+    from sdmpc.cli import main
+
+    if "--scheduler" in extra and "--workers" not in extra:
+        pytest.importorskip("distributed")
+    paths = {"file": tmp_path / "a-file", "empty": tmp_path / "empty.csv", "nan": tmp_path / "nan.csv",
+             "locked": tmp_path / "locked"}
+    paths["file"].write_text("x")
+    paths["empty"].write_text("")
+    paths["nan"].write_text("0.1,0\nnan,0\n")
+    paths["locked"].mkdir()
+    args = [a.format(**paths) for a in extra]
+    out = [] if "--out" in args else ["--out", str(tmp_path / "new")]
+    with DirectoryLock(paths["locked"]):
+        code = main(CLI_RUN + args + out)
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert fragment.format(**paths) in err
+    if "--scheduler" not in extra:
+        assert not (tmp_path / "new").exists()          # refused before anything was created
+
+
+def test_sigint_exits_130_with_one_line_and_resumes(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "c"
+    cmd = [sys.executable, "-m", "sdmpc", "campaign", "--example", "inverted-pendulum", "--controllers", "online",
+           "--backends", "clarabel", "--runs", "40", "--t-final", "0.5", "--out", str(out)]
+    # SIGINT at its default in the child even if this test runs where it is ignored (a background job)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None and \
+            not ((out / "runs.csv").exists() and len(_csv_rows(out)) >= 1):
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    stored = len(_csv_rows(out))
+    assert proc.returncode == 130, (stdout, stderr)
+    assert stderr.strip().splitlines() == [
+        f"sdmpc campaign: interrupted: {stored} of 40 runs stored in {out / 'runs.csv'}; "
+        "re-run the same command to resume (stored runs are skipped)"]
+    assert stdout == "" and 1 <= stored < 40 and not (out / "campaign.lock").exists()
+
+
+# ----------------------------------------------------------------------------- a real Dask scheduler
+@pytest.fixture
+def dask_scheduler(tmp_path):
+    """A `dask scheduler` and one `dask worker` process, as a user would start them."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    pytest.importorskip("distributed")
+    sched_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[1]),
+                                                        os.environ.get("PYTHONPATH", "")]),
+           "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    sched = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                              "--port", "0", "--no-dashboard", "--scheduler-file", str(sched_file)], **quiet)
+    worker = None
+    try:
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(sched_file.read_text())["address"]
+        worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                                   "--no-dashboard", "--death-timeout", "20"], **quiet)
+        yield address, sched
+    finally:
+        for p in (worker, sched):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+
+
+def test_a_lost_scheduler_stores_no_lost_run_and_a_resume_retries_them(dask_scheduler, pendulum, tmp_path):
+    from sdmpc.campaign import CampaignIncomplete
+
+    address, sched = dask_scheduler
+    ex = example_to_dict(pendulum)
+    # a worker that cannot build the campaign's context: the campaign's error, raised, nothing stored
+    no_region = CampaignSpec(example={k: v for k, v in ex.items() if k not in ("x0", "offline_states")},
+                             controllers=("online",), backends=("clarabel",), runs=2, t_final=0.3)
+    with pytest.raises(ValueError, match="needs the example's x0 or offline_states"):
+        run_campaign(no_region, tmp_path / "ctx", scheduler=address, scheduler_timeout=30)
+    assert not (tmp_path / "ctx" / "runs.csv").exists()
+
+    spec = CampaignSpec(example=ex, controllers=("online",), backends=("clarabel",), runs=6, seed=3, t_final=0.6)
+
+    def kill_scheduler(done, total):
+        if done == 1 and sched.poll() is None:
+            sched.kill()                                   # SIGKILL mid-campaign
+            sched.wait()
+    out = tmp_path / "k"
+    with pytest.raises(CampaignIncomplete) as info:
+        run_campaign(spec, out, scheduler=address, scheduler_timeout=30, progress=kill_scheduler)
+    lost, rows = info.value.lost, _csv_rows(out)
+    assert lost and info.value.stored == len(rows) >= 1 and len(rows) + len(lost) == 6
+    assert all(r["error"] == "" for r in rows)                   # no lost task stored as a result
+    assert not {(int(r["run"]), r["controller"], r["backend"]) for r in rows} & set(lost)
+    assert all("FutureCancelledError" in why for why in lost.values()), lost
+    # resumed (here in process): exactly the lost runs are run, every run is then stored once
+    ran = []
+    run_campaign(spec, out, progress=lambda done, total: ran.append(done))
+    keys = [(int(r["run"]), r["controller"], r["backend"]) for r in _csv_rows(out)]
+    assert len(keys) == len(set(keys)) == 6 and ran[0] == len(rows)

@@ -1,10 +1,13 @@
 """What a campaign is: the problem, the controllers, and how each run is seeded.
 
 A run is fully determined by (campaign seed, run index): the run's SeedSequence is
-``SeedSequence(seed).spawn(runs)[index]``, and its children give three independent streams —
+``SeedSequence(seed, spawn_key=(index,))`` (the same as ``SeedSequence(seed).spawn(runs)[index]``
+for any ``runs > index``), and its children give three independent streams —
 the initial state, the sampling schedule and the uncertainty realisation. Every controller and
 backend of the campaign sees the same three for the same run index, so they are compared on
-identical conditions.
+identical conditions. Nothing of a run depends on the number of runs, so a finished campaign
+can be extended (more runs, same spec otherwise) in the same directory: the fingerprint leaves
+``runs`` out.
 """
 from __future__ import annotations
 
@@ -30,6 +33,10 @@ class RunTask:
     @property
     def key(self) -> tuple:
         return (self.index, self.controller, self.backend)
+
+    def dask_key(self, fingerprint: str) -> str:
+        """The task's Dask key: the campaign and the run, never the number of runs."""
+        return f"sdmpc-{fingerprint}-{self.index}-{self.controller}-{self.backend}"
 
 
 @dataclass(frozen=True)
@@ -69,7 +76,9 @@ class CampaignSpec:
             raise ValueError("the off-line controller needs the example's offline_states")
 
     def fingerprint(self) -> str:
-        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True, default=float).encode()).hexdigest()[:16]
+        """Hash of everything that determines a run's outcome: every field but ``runs``."""
+        fields = {k: v for k, v in asdict(self).items() if k != "runs"}
+        return hashlib.sha256(json.dumps(fields, sort_keys=True, default=float).encode()).hexdigest()[:16]
 
     def tasks(self) -> list:
         """Every (run, controller, backend); the nominal MPC uses no SDP backend ('-')."""
@@ -81,9 +90,9 @@ class CampaignSpec:
         return out
 
 
-def run_streams(seed: int, runs: int, index: int):
+def run_streams(seed: int, index: int):
     """(x0 rng, simulation seed) of run ``index``: independent streams from SeedSequence."""
-    ss = np.random.SeedSequence(seed).spawn(runs)[index]
+    ss = np.random.SeedSequence(seed, spawn_key=(index,))
     x0_ss, sim_ss = ss.spawn(2)
     # the simulator splits its one seed into independent sampling/uncertainty streams itself
     return np.random.default_rng(x0_ss), int(sim_ss.generate_state(1, dtype=np.uint32)[0])

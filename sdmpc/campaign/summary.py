@@ -1,4 +1,8 @@
-"""Campaign summary: every run counted once, guarantees checked, a histogram of J/gamma(t0)."""
+"""Campaign summary: every run counted once, guarantees checked, a histogram of J/gamma(t0).
+
+A run found twice among the rows (a store written by two campaigns at once, before the
+directory lock) is counted once, its first row; the duplicates are reported, not summed.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -6,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..mpc.base import GAMMA_SLACK
+from .worker import row_key
 
 __all__ = ["summarise", "CampaignSummary", "CONSTRAINT_SLACK"]
 
@@ -25,6 +30,7 @@ class CampaignSummary:
     groups: list              # one dict per (controller, backend)
     total: int
     errors: int
+    duplicates: int = 0       # rows of a run already counted (ignored)
 
     @property
     def guarantee_violations(self) -> int:
@@ -36,6 +42,8 @@ class CampaignSummary:
 
     def lines(self) -> list:
         out = [f"{self.total} runs, {self.errors} raised (recorded with their error)"]
+        if self.duplicates:
+            out.append(f"{self.duplicates} duplicated rows of runs already counted were ignored")
         for g in self.groups:
             ratio = "J/gamma(t0)" if g["controller"] == "online" else ("J/eps_1 (no bound: Theorem 2)"
                                                                      if g["controller"] == "offline" else "J")
@@ -52,8 +60,13 @@ class CampaignSummary:
 
 
 def summarise(rows) -> CampaignSummary:
-    groups = {}
+    groups, seen, duplicates = {}, set(), 0
     for r in rows:
+        key = row_key(r)
+        if key in seen:
+            duplicates += 1
+            continue
+        seen.add(key)
         groups.setdefault((r["controller"], r["backend"]), []).append(r)
     out, errors = [], 0
     for (c, b), rs in sorted(groups.items()):
@@ -76,7 +89,7 @@ def summarise(rows) -> CampaignSummary:
             "fallbacks": int(sum(_f(r["fallbacks"]) for r in ok)),
             "step_time_median": float(np.nanmedian([_f(r["step_time_median"]) for r in ok])) if ok else float("nan"),
         })
-    return CampaignSummary(out, total=len(rows), errors=errors)
+    return CampaignSummary(out, total=len(seen), errors=errors, duplicates=duplicates)
 
 
 def histogram(summary: CampaignSummary, path) -> None:

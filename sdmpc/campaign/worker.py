@@ -18,12 +18,17 @@ from ..mpc.base import CONVERGED_RATIO, initial_bound
 from ..sim import RandomVertices, Simulator, UniformSampling
 from .spec import CampaignSpec, RunTask, run_streams
 
-__all__ = ["RunContext", "ROW_FIELDS"]
+__all__ = ["RunContext", "ROW_FIELDS", "row_key"]
 
 
 ROW_FIELDS = ("run", "controller", "backend", "seed", "sim_seed", "x0", "J", "gamma0", "ratio",
               "max_constraint", "converged", "steps", "fallbacks", "step_time_median",
               "wall_time", "error")
+
+
+def row_key(row) -> tuple:
+    """(run, controller, backend) of a row, as :attr:`RunTask.key` (CSV rows hold strings)."""
+    return (int(row["run"]), row["controller"], row["backend"])
 
 
 def _uniform_in_ellipsoid(rng: np.random.Generator, M: np.ndarray) -> np.ndarray:
@@ -94,7 +99,7 @@ class RunContext:
     def run(self, task: RunTask) -> dict:
         """Simulate one run; never raises (an error becomes the row's ``error``)."""
         spec = self.spec
-        rng, sim_seed = run_streams(spec.seed, spec.runs, task.index)
+        rng, sim_seed = run_streams(spec.seed, task.index)
         row = dict.fromkeys(ROW_FIELDS)
         row.update(run=task.index, controller=task.controller, backend=task.backend, seed=spec.seed,
                    sim_seed=sim_seed)
