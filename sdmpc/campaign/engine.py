@@ -98,7 +98,8 @@ def _lost_reason(exc: BaseException) -> str:
         return f"{type(exc).__name__}: {reason}"
     failures = getattr(exc, "allowed_failures", None)      # KilledWorker
     if failures is not None:
-        return f"{type(exc).__name__}: {failures + 1} workers died running it"
+        died = "its worker died" if failures == 0 else f"{failures + 1} workers died"
+        return f"{type(exc).__name__}: {died} running it"
     first = str(exc).splitlines()[0] if str(exc) else ""
     return f"{type(exc).__name__}: {first}" if first else type(exc).__name__
 
