@@ -1,4 +1,5 @@
-"""Campaigns: determinism, Dask == serial row for row, resumability, errors recorded."""
+"""Campaigns: determinism, Dask == serial row for row, resumability, errors recorded; growth in place,
+the directory lock, SIGINT, an unreachable or lost scheduler, and the command's bad inputs."""
 import csv
 
 import numpy as np
@@ -231,7 +232,9 @@ def test_bad_campaign_input_exits_2_with_one_line_naming_the_argument(extra, fra
         assert not (tmp_path / "new").exists()          # refused before anything was created
 
 
-def test_sigint_exits_130_with_one_line_and_resumes(tmp_path):
+@pytest.mark.slow
+@pytest.mark.skipif(not hasattr(__import__("signal"), "SIGKILL"), reason="POSIX signals")
+def test_sigint_exits_130_with_one_line(tmp_path):
     import signal
     import subprocess
     import sys
@@ -292,6 +295,7 @@ def dask_scheduler(tmp_path):
                 p.wait()
 
 
+@pytest.mark.slow
 def test_a_lost_scheduler_stores_no_lost_run_and_a_resume_retries_them(dask_scheduler, pendulum, tmp_path):
     from sdmpc.campaign import CampaignIncomplete
 

@@ -151,8 +151,8 @@ class _Tally:
         key = row_key(row)
         if key in self.seen:          # a rescheduled task's second result: already stored
             return
-        self.seen.add(key)
         self.store.append(row)
+        self.seen.add(key)            # after the write: an interrupt never over-counts what is stored
         self._report()
 
 
