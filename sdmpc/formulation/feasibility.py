@@ -27,7 +27,15 @@ from ..problem import Problem
 from .conic import ConicForm, conic_from_blocks
 from .lmi import _sym_matrix, build_lmis
 
-__all__ = ["stabilisation_form"]
+__all__ = ["stabilisation_form", "kept_rows"]
+
+
+def kept_rows(kind: str, n: int, m: int) -> list:
+    """Rows/columns of (13c) or (13d) kept by ``cost_rows=False`` (those without eps)."""
+    # rows of (13c): [2n | n (delta M) | n (Q) | m (R)]; of (13d): the same, then n (N)
+    if kind == "13c":
+        return list(range(3 * n))
+    return list(range(3 * n)) + list(range(4 * n + m, 5 * n + m))
 
 
 def stabilisation_form(problem: Problem, *, margin: float = 0.0, scale_delta: bool = True,
@@ -51,14 +59,12 @@ def stabilisation_form(problem: Problem, *, margin: float = 0.0, scale_delta: bo
     n, m = problem.n, problem.m
     sym = build_lmis(problem, margin=margin, scale_delta=scale_delta, nesting=False,
                      constraint_rows=False)
-    # rows of (13c): [2n | n | n (Q) | m (R)]; of (13d): [2n | n | n (Q) | m (R) | n]
-    keep = {"13c": list(range(3 * n)), "13d": list(range(3 * n)) + list(range(4 * n + m, 5 * n + m))}
     parts = []
     for name, kind, S in sym.blocks:
         if kind not in ("13c", "13d"):
             continue
         if not cost_rows:
-            idx = keep[kind]
+            idx = kept_rows(kind, n, m)
             S = S[idx, idx]
         parts.append((name, kind, S))
     M = _sym_matrix(sym.y[sym.var_slices["M"]], n)

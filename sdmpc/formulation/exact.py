@@ -1,0 +1,537 @@
+"""Exact (rational) proof of infeasibility from a solver's Farkas ray.
+
+A Farkas certificate of ``S(y) = h + G y >= 0`` (blockwise PSD) is a Z with ``Z >= 0``,
+``G^T Z = 0`` and ``<h, Z> < 0``: then ``<S(y), Z> = <h, Z> < 0`` for every y, which no pair of
+PSD matrices allows. Checked in floating point the three conditions hold only up to rounding,
+and a residual ``G^T Z = r != 0`` proves no more than "no feasible point with ||y|| < 1/||r||"
+(:func:`sdmpc.formulation.certificate.check_farkas`). The stabilisation problem is invariant
+under scaling its unknowns up, so such a radius never proves infeasibility there. This module
+turns a floating-point ray into a proof:
+
+1. **A strictly positive definite ray.** Interior-point rays are low rank (complementary to the
+   near-feasible slack), so any exact correction of ``G^T Z`` would push their zero eigenvalues
+   negative. An auxiliary SDP (CVXPY) finds, in the solver's coordinates, a ray with the
+   largest uniform margin ``Z_b >= t I`` (``tr Z = 1``, ``G^T Z = 0``, ``<h, Z>`` at most half
+   the solver's): with ``t`` far above the rounding of the steps below, exactness survives.
+2. **The exact problem.** Theorem 1's blocks are assembled again, independently of CasADi, in
+   rational arithmetic (:class:`fractions.Fraction`) from the problem's data (every double is
+   an exact rational): unnormalised (x itself, not x/||x||) and without the irrational
+   delta_max^-1/2 congruence, with the margin of the solved form carried over exactly
+   (``m ||x||^2`` times the congruence's ``delta_max`` weights). The normalisation and the
+   congruence are per-block congruences, so the ray maps over as ``P_b Z_b P_b``.
+3. **Exact checks.** The ray is rounded to integers (60 significant bits), projected exactly
+   onto ``G^T Z = 0`` (orthogonal projection solved by exact elimination), and then
+   ``<h, Z> < 0`` is evaluated exactly and every block is shown positive definite by an exact
+   LDL^T (all pivots > 0, Sylvester's criterion).
+
+Every step after 1 is exact, so a pass is a proof that the solved LMIs (with the solved form's
+margin) have no solution; ``margin_free`` says whether ``<h, Z> < 0`` holds with margin 0 too,
+i.e. the closed (non-strict) LMIs are infeasible, and so are the strict ones for every margin.
+Forms with the nesting block of Algorithm 1 are not handled (``M_prev`` is not part of the
+problem data): :func:`prove_infeasible` says so and returns no proof.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from fractions import Fraction
+from math import lcm
+
+import numpy as np
+
+from .feasibility import kept_rows
+
+__all__ = ["ExactFarkas", "prove_infeasible", "exact_blocks"]
+
+_ZERO = Fraction(0)
+_ONE = Fraction(1)
+#: significant bits kept when the floating-point ray is rounded to integers
+RAY_BITS = 60
+#: smallest margin t of the auxiliary ray (relative to tr Z = 1) worth an exact check: the
+#: exact projection moves the ray by about the auxiliary solver's residual (~1e-9)
+MIN_RAY_MARGIN = 1e-7
+#: relative eigenvalue levels below which the solver's ray is read as zero (faces tried)
+FACE_TOLERANCES = (1e-7, 1e-6, 1e-5, 1e-4)
+#: largest denominator, and largest rounding, of a face's rational null vectors
+FACE_DENOMINATOR = 12
+FACE_ROUNDING = 0.05
+
+
+@dataclass
+class ExactFarkas:
+    """The outcome of :func:`prove_infeasible`."""
+
+    proved: bool
+    margin_free: bool            # <h, Z> < 0 also with margin 0 (the closed LMIs are infeasible)
+    ray_margin: float            # t of the auxiliary ray: lambda_min(Z_b) >= t with tr Z = 1
+    dropped: dict                # block name -> dimensions lost to the face the ray lies on
+    correction: float            # size of the exact projection's correction, relative to max |Z|
+    seconds: float               # total time (auxiliary SDP + exact arithmetic)
+    exact_seconds: float         # time of the exact (rational) part alone
+    message: str
+
+
+# ----------------------------------------------------------------------------- rational algebra
+def _q(v) -> Fraction:
+    return Fraction(float(v))
+
+
+def _qmat(a) -> np.ndarray:
+    a = np.atleast_2d(np.asarray(a, dtype=float))
+    out = np.empty(a.shape, dtype=object)
+    for idx, v in np.ndenumerate(a):
+        out[idx] = _q(v)
+    return out
+
+
+def _qeye(k: int) -> np.ndarray:
+    out = np.full((k, k), _ZERO, dtype=object)
+    for i in range(k):
+        out[i, i] = _ONE
+    return out
+
+
+def _qinv(a: np.ndarray) -> np.ndarray:
+    """Exact inverse of a square Fraction matrix (Gauss-Jordan)."""
+    k = a.shape[0]
+    aug = np.concatenate([a.copy(), _qeye(k)], axis=1)
+    for c in range(k):
+        p = next((r for r in range(c, k) if aug[r, c] != 0), None)
+        if p is None:
+            raise ValueError("matrix is singular")
+        aug[[c, p]] = aug[[p, c]]
+        aug[c] = aug[c] / aug[c, c]
+        for r in range(k):
+            if r != c and aug[r, c] != 0:
+                aug[r] = aug[r] - aug[r, c] * aug[c]
+    return aug[:, k:]
+
+
+def _zeros(nv: int, r: int, c: int) -> np.ndarray:
+    return np.full((nv + 1, r, c), _ZERO, dtype=object)
+
+
+def _const(a: np.ndarray, nv: int) -> np.ndarray:
+    out = _zeros(nv, *a.shape)
+    out[0] = a
+    return out
+
+
+def _T(e: np.ndarray) -> np.ndarray:
+    return e.transpose(0, 2, 1)
+
+
+def _bmat(rows) -> np.ndarray:
+    return np.concatenate([np.concatenate(r, axis=2) for r in rows], axis=1)
+
+
+# ----------------------------------------------------------------------------- exact blocks
+def _variables(n: int, m: int):
+    """(M, L, N, eps) as affine expressions over the ConicForm's layout of y."""
+    n_sym = n * (n + 1) // 2
+    nv = n_sym + m * n + 2 * n * n + 1
+    M = _zeros(nv, n, n)
+    k = 0
+    for j in range(n):                      # upper triangle column by column, as in lmi.py
+        for i in range(j + 1):
+            M[1 + k, i, j] = M[1 + k, j, i] = _ONE
+            k += 1
+    L = _zeros(nv, m, n)
+    for k in range(m * n):                  # column-major
+        L[1 + n_sym + k, k % m, k // m] = _ONE
+    N = _zeros(nv, 2 * n, n)
+    off = n_sym + m * n
+    for k in range(2 * n * n):
+        N[1 + off + k, k % (2 * n), k // (2 * n)] = _ONE
+    E = _zeros(nv, 1, 1)
+    E[nv, 0, 0] = _ONE
+    return nv, M, L, N, E
+
+
+def exact_blocks(problem, x, kinds_sizes: dict, scaled: bool):
+    """Theorem 1's blocks in exact rationals, unnormalised and without the delta congruence.
+
+    Returns ``{name: (S, D)}`` with ``S`` an object array ``(1 + n_vars, k, k)`` (index 0 the
+    constant term at margin 0, index 1 + i the coefficient of y_i) and ``D`` the k x k
+    rational weight of the margin (the block is ``S - margin * D``); ``kinds_sizes`` maps
+    the names to build to their (kind, size) in the solved form, ``x`` is the state (None for
+    the stabilisation form, whose "norm" block is ``M - I``).
+    """
+    n, m = problem.n, problem.m
+    nv, M, L, N, eps = _variables(n, m)
+    I_n, O_n = _qeye(n), np.full((n, n), _ZERO, dtype=object)
+    E1 = np.concatenate([I_n, O_n])                   # [I; 0]
+    Ed = np.concatenate([I_n, -I_n])                  # [I; -I]
+    Qi, Ri = _qinv(_qmat(problem.Q)), _qinv(_qmat(problem.R))
+    d = _q(problem.delta_max)
+
+    def Zr(r, c):
+        return _zeros(nv, r, c)
+
+    out = {}
+    for name, (kind, size) in kinds_sizes.items():
+        if kind == "13a":
+            xq = _qmat(np.asarray(x, dtype=float).reshape(-1, 1))
+            top = _const(np.concatenate([np.array([[_ONE]], dtype=object), xq.T], axis=1), nv)
+            S = np.concatenate([top, np.concatenate([_const(xq, nv), M], axis=2)], axis=1)
+            out[name] = (S, np.full((size, size), _ZERO, dtype=object))
+        elif kind == "13b":
+            j = int(name[name.index("[") + 1:-1])
+            z = np.matmul(_qmat(problem.C[j:j + 1]), M) + np.matmul(_qmat(problem.D[j:j + 1]), L)
+            one = _const(np.array([[_ONE]], dtype=object), nv)
+            out[name] = (_bmat([[one, z], [_T(z), M]]), np.full((size, size), _ZERO, dtype=object))
+        elif kind == "norm":
+            out[name] = (M - _const(I_n, nv), np.full((size, size), _ZERO, dtype=object))
+        elif kind in ("13c", "13d"):
+            l = int(name[name.index("[") + 1:-1])
+            A, B = _qmat(problem.A[l]), _qmat(problem.B[l])
+            U = np.concatenate([np.matmul(A, M), np.matmul(B, L)], axis=2)         # n x 2n
+            V = (np.matmul(E1, U) + np.matmul(_T(U), E1.T) - np.matmul(N, Ed.T) - np.matmul(Ed, _T(N))
+                 - np.matmul(np.matmul(Ed, M), Ed.T))
+            W = np.matmul(_T(U), Ed.T) + np.matmul(Ed, U)
+            ML = np.concatenate([M, Zr(n, n)], axis=1)
+            LT = np.concatenate([Zr(n, m), _T(L)], axis=1)
+            Qe, Re = Qi[None] * eps, Ri[None] * eps      # eps (1 x 1) times the constants
+            if kind == "13c":
+                F = _bmat([
+                    [V + d * W, d * _T(U), ML, LT],
+                    [d * U, -d * M, Zr(n, n), Zr(n, m)],
+                    [_T(ML), Zr(n, n), -Qe, Zr(n, m)],
+                    [_T(LT), Zr(m, n), Zr(m, n), -Re],
+                ])
+                weights = [_ONE] * (2 * n) + [d] * n + [_ONE] * (n + m)
+            else:
+                F = _bmat([
+                    [V, d * _T(U), ML, LT, d * N],
+                    [d * U, -d * M, Zr(n, n), Zr(n, m), Zr(n, n)],
+                    [_T(ML), Zr(n, n), -Qe, Zr(n, m), Zr(n, n)],
+                    [_T(LT), Zr(m, n), Zr(m, n), -Re, Zr(m, n)],
+                    [d * _T(N), Zr(n, n), Zr(n, n), Zr(n, m), -d * M],
+                ])
+                weights = [_ONE] * (2 * n) + [d] * n + [_ONE] * (n + m) + [d] * n
+            keep = list(range(F.shape[1]))
+            if size != F.shape[1]:
+                keep = kept_rows(kind, n, m)
+            S = -F[:, keep][:, :, keep]
+            w = [weights[i] for i in keep] if scaled else [_ONE] * len(keep)
+            D = np.full((len(keep), len(keep)), _ZERO, dtype=object)
+            for i, wi in enumerate(w):
+                D[i, i] = wi
+            out[name] = (S, D)
+        else:
+            raise ValueError(f"block kind {kind!r} has no exact form")
+        if out[name][0].shape[1] != size:
+            raise RuntimeError(f"internal error: exact block {name} has size {out[name][0].shape[1]}, "
+                               f"the form's has {size}")
+    return out
+
+
+def _congruence(form, x) -> dict:
+    """Per block, the diagonal P with Z_exact = P Z_solved P (see the module docstring)."""
+    n, m = form.n, form.m
+    s = 1.0 if x is None else float(np.linalg.norm(x))
+    r = form.problem.delta_max ** -0.5 if form.scale_delta else 1.0
+    out = {}
+    for b in form.blocks:
+        if b.kind == "13a":
+            p = np.r_[1.0, np.full(n, 1.0 / s)]
+        elif b.kind in ("13b",):
+            p = np.full(b.size, 1.0 / s)
+        elif b.kind == "norm":
+            p = np.ones(b.size)
+        else:
+            full = 4 * n + m if b.kind == "13c" else 5 * n + m
+            t = np.ones(full)
+            t[2 * n:3 * n] = r
+            if b.kind == "13d":
+                t[4 * n + m:] = r
+            if b.size != full:
+                t = t[kept_rows(b.kind, n, m)]
+            p = t / s
+        out[b.name] = p
+    return out
+
+
+# ----------------------------------------------------------------------------- faces
+def _rational_face(Zb: np.ndarray, rel_tol: float):
+    """A rational basis V (k x r, object array) of the complement of the numerical null space
+    of ``Zb`` (eigenvalues below ``rel_tol`` times the largest), or None when that null space
+    is not close to a subspace spanned by small-denominator rational vectors.
+
+    The null vectors are brought to reduced row echelon form, where a rational subspace shows
+    small-denominator entries; each is rounded (denominators <= FACE_DENOMINATOR). The guess
+    need not be exact: only the exact checks decide.
+    """
+    import scipy.linalg as sl
+
+    k = Zb.shape[0]
+    lam, vec = np.linalg.eigh(0.5 * (Zb + Zb.T))
+    d = int(np.sum(lam <= rel_tol * max(lam[-1], 0.0)))
+    if d == 0:
+        return _qeye(k)
+    if d == k:
+        return np.empty((k, 0), dtype=object)
+    Nb = vec[:, :d].T
+    _, R, piv = sl.qr(Nb, pivoting=True)
+    rref = np.zeros_like(Nb)
+    rref[:, piv] = np.linalg.solve(R[:, :d], R)
+    Nq = np.empty(rref.shape, dtype=object)
+    for idx, v in np.ndenumerate(rref):
+        f = Fraction(v).limit_denominator(FACE_DENOMINATOR)
+        if abs(float(f) - v) > FACE_ROUNDING:
+            return None
+        Nq[idx] = f
+    # exact basis of {v : Nq v = 0}: Nq is in RREF on the columns piv[:d]
+    pivots = list(piv[:d])
+    frees = [j for j in range(k) if j not in pivots]
+    V = np.full((k, len(frees)), _ZERO, dtype=object)
+    for c, j in enumerate(frees):
+        V[j, c] = _ONE
+        for r, pj in enumerate(pivots):
+            V[pj, c] = -Nq[r, j]
+    return V
+
+
+def _is_identity(V: np.ndarray) -> bool:
+    return V.shape[0] == V.shape[1] and bool(np.all(V == _qeye(V.shape[0])))
+
+
+def _restricted(exact: dict, bases: dict, exact_arithmetic: bool) -> dict:
+    """{name: (V^T S V, V^T D V)}: the blocks seen by a ray Z_b = V_b W_b V_b^T (in floating
+    point for the auxiliary SDP, exactly for the checks)."""
+    out = {}
+    for nm, (S, D) in exact.items():
+        V = bases[nm]
+        if not exact_arithmetic:
+            S, D, V = (np.array(a, dtype=float) for a in (S, D, V))
+        if _is_identity(bases[nm]):
+            out[nm] = (S, D)
+        else:
+            out[nm] = (np.matmul(np.matmul(V.T[None], S), V[None]), V.T @ D @ V)
+    return out
+
+
+# ----------------------------------------------------------------------------- auxiliary ray
+def _max_margin_ray(restricted: dict, margin: float, target: float):
+    """W_b >= t I with the largest t: sum tr W_b = 1, every (G^T Z)_i = 0, <h, Z> <= target
+    (floating point, CVXPY/Clarabel), or (None, 0)."""
+    import cvxpy as cp
+
+    blocks = [nm for nm, (S, _) in restricted.items() if S.shape[1]]
+    W = {nm: cp.Variable((restricted[nm][0].shape[1],) * 2, symmetric=True) for nm in blocks}
+    t = cp.Variable()
+    lin = 0
+    hz = 0
+    for nm in blocks:
+        S, D = restricted[nm]
+        r = S.shape[1]
+        Af = S.reshape(S.shape[0], r * r)                 # row i: vec(C_i), C-order
+        vecW = cp.vec(W[nm], order="C")
+        lin = lin + Af[1:] @ vecW
+        hz = hz + (Af[0] - margin * D.ravel()) @ vecW
+    cons = [lin == 0, hz <= target, sum(cp.trace(w) for w in W.values()) == 1]
+    cons += [w - t * np.eye(w.shape[0]) >> 0 for w in W.values()]
+    prob = cp.Problem(cp.Maximize(t), cons)
+    try:
+        prob.solve(solver="CLARABEL")
+    except cp.error.SolverError:
+        return None, 0.0
+    if prob.status not in ("optimal", "optimal_inaccurate") or t.value is None:
+        return None, 0.0
+    return {nm: 0.5 * (W[nm].value + W[nm].value.T) for nm in blocks}, float(t.value)
+
+
+# ----------------------------------------------------------------------------- exact checks
+def _solve_psd_system(K: list, r: list) -> list:
+    """Solve K w = r exactly for a symmetric PSD K with r in its range (zero pivots skipped)."""
+    k = len(r)
+    K = [row[:] for row in K]
+    r = r[:]
+    piv = []
+    for c in range(k):
+        if K[c][c] == 0:
+            continue                 # PSD: the whole row/column is zero after elimination
+        piv.append(c)
+        for i in range(c + 1, k):
+            if K[i][c] != 0:
+                f = K[i][c] / K[c][c]
+                Ki, Kc = K[i], K[c]
+                for j in range(c, k):
+                    if Kc[j] != 0:
+                        Ki[j] -= f * Kc[j]
+                r[i] -= f * r[c]
+    w = [_ZERO] * k
+    for c in reversed(piv):
+        acc = r[c] - sum((K[c][j] * w[j] for j in range(c + 1, k) if K[c][j] != 0), _ZERO)
+        w[c] = acc / K[c][c]
+    return w
+
+
+def _positive_definite(a: list) -> bool:
+    """Exact LDL^T without pivoting: all pivots > 0 iff a is positive definite (Sylvester)."""
+    k = len(a)
+    a = [row[:] for row in a]
+    for c in range(k):
+        p = a[c][c]
+        if p <= 0:
+            return False
+        for i in range(c + 1, k):          # the lower triangle only: a[i][j], j <= i
+            if a[i][c] != 0:
+                f = a[i][c] / p
+                ai = a[i]
+                for j in range(c + 1, i + 1):
+                    if a[j][c] != 0:
+                        ai[j] -= f * a[j][c]
+    return True
+
+
+def _exact_check(restricted: dict, W: dict, margin: Fraction):
+    """Round W, project it exactly onto G^T (V W V^T) = 0, and check <h, Z> < 0 and W_b > 0
+    exactly. Returns (proved, margin_free, relative correction, message)."""
+    free = list(W)
+    top = max(float(np.max(np.abs(W[nm]))) for nm in free)
+    K = RAY_BITS - int(np.frexp(top)[1])
+    # unknowns: the upper triangle (p <= q) of every W_b; <C, W> = sum C_pp W_pp + 2 C_pq W_pq
+    entries, z = [], []
+    for nm in free:
+        r = W[nm].shape[0]
+        for q in range(r):
+            for p in range(q + 1):
+                entries.append((nm, p, q))
+                z.append(int(round(float(np.ldexp(W[nm][p, q], K)))))
+    nv = restricted[free[0]][0].shape[0] - 1
+    rows = [dict() for _ in range(nv + 1)]          # rows[0]: <h0, .>; rows[1+i]: (G^T .)_i
+    mrow = {}                                       # <D, .> of the margin weights
+    for e, (nm, p, q) in enumerate(entries):
+        S, D = restricted[nm]
+        col = S[:, p, q] if p == q else S[:, p, q] + S[:, q, p]
+        for i in np.flatnonzero(col != 0):
+            rows[i][e] = col[i]
+        dv = D[p, q] if p == q else D[p, q] + D[q, p]
+        if dv != 0:
+            mrow[e] = dv
+    # integer rows (a row scaling does not change the null space): exact products stay small
+    A = []
+    for row in rows[1:]:
+        if not row:
+            continue
+        den = lcm(*(v.denominator for v in row.values()))
+        A.append({e: int(v * den) for e, v in row.items()})
+    res = [sum(v * z[e] for e, v in a.items()) for a in A]
+    corr = [_ZERO] * len(z)
+    if any(res):
+        Kmat = [[_ZERO] * len(A) for _ in A]
+        for i, ai in enumerate(A):
+            for j in range(i, len(A)):
+                aj = A[j]
+                small, big = (ai, aj) if len(ai) <= len(aj) else (aj, ai)
+                v = Fraction(sum(c * big[e] for e, c in small.items() if e in big))
+                Kmat[i][j] = Kmat[j][i] = v
+        w = _solve_psd_system(Kmat, [Fraction(v) for v in res])
+        for ai, wi in zip(A, w):
+            if wi != 0:
+                for e, c in ai.items():
+                    corr[e] -= c * wi
+    zq = [Fraction(v) + c for v, c in zip(z, corr)]
+    if any(sum((v * zq[e] for e, v in a.items()), _ZERO) != 0 for a in A):
+        raise RuntimeError("internal error: the exact projection left a residual")
+    rel_corr = max((abs(float(c)) for c in corr), default=0.0) / max(abs(v) for v in z)
+    hz0 = sum((v * zq[e] for e, v in rows[0].items()), _ZERO)
+    hzm = hz0 - margin * sum((v * zq[e] for e, v in mrow.items()), _ZERO)
+    mats = {nm: [[_ZERO] * W[nm].shape[0] for _ in range(W[nm].shape[0])] for nm in free}
+    for (nm, p, q), v in zip(entries, zq):
+        mats[nm][p][q] = mats[nm][q][p] = v
+    not_pd = [nm for nm in free if not _positive_definite(mats[nm])]
+    if not_pd:
+        return False, False, rel_corr, (f"the exactly projected ray is not positive definite in "
+                                        f"block(s) {', '.join(not_pd)}")
+    if not hzm < 0:
+        return False, False, rel_corr, f"exactly, <h, Z> = {float(hzm):.3g} is not negative"
+    return True, bool(hz0 < 0), rel_corr, ""
+
+
+def prove_infeasible(form, h, Z, x=None) -> ExactFarkas:
+    """Try to turn the floating-point Farkas ray ``Z`` of ``form`` at right-hand side ``h``
+    into an exact proof of infeasibility (see the module docstring).
+
+    ``x`` is the state the form was solved at (None or zeros for a stabilisation form).
+    """
+    t0 = time.perf_counter()
+    kinds = {b.kind for b in form.blocks}
+
+    def fail(msg, margin=0.0, dropped=None, corr=float("nan"), t_exact=0.0):
+        return ExactFarkas(False, False, margin, dict(dropped or {}), corr, time.perf_counter() - t0,
+                           t_exact, msg)
+
+    if "nest" in kinds:
+        return fail("no exact form for the nesting block of Algorithm 1 (M_prev is not problem data)")
+    if Z is None or not np.all(np.isfinite(Z)):
+        return fail("no certificate to prove")
+    if "13a" not in kinds:
+        x = None
+    elif x is None or not np.any(np.asarray(x, dtype=float)):
+        return fail("the state is needed to prove Theorem 1 infeasible")
+    t_build = time.perf_counter()
+    exact = exact_blocks(form.problem, x, {b.name: (b.kind, b.size) for b in form.blocks},
+                         scaled=form.scale_delta)
+    t_build = time.perf_counter() - t_build
+    s2 = _ONE if x is None else sum((_q(v) * _q(v) for v in np.asarray(x, dtype=float)), _ZERO)
+    margin = _q(form.margin) * s2
+    # the solver's ray in the exact coordinates, projected onto the PSD cone
+    P = _congruence(form, x)
+    Zx = {}
+    for b, a in zip(form.blocks, form.block_matrices(Z)):
+        p = P[b.name]
+        a = 0.5 * (a + a.T) * p[:, None] * p[None, :]
+        lam, vec = np.linalg.eigh(a)
+        Zx[b.name] = (vec * np.maximum(lam, 0.0)) @ vec.T
+    hz = sum(float(np.sum((np.array(S[0], dtype=float) - float(margin) * np.array(D, dtype=float)) * Zx[nm]))
+             for nm, (S, D) in exact.items())
+    tr = sum(float(np.trace(a)) for a in Zx.values())
+    if not (tr > 0 and hz < 0):
+        return fail(f"the solver's ray has <h, Z> = {hz:.3g} (must be negative)")
+    target = 0.5 * hz / tr                      # <h, Z> at most half the solver's, at tr Z = 1
+    # attempts: the full cone, then faces read off the solver's ray (a face: every ray may be
+    # forced to vanish on a subspace, e.g. eps -> infinity makes the eps Q^-1, eps R^-1 rows of
+    # (13c), (13d) as positive as one likes, so every ray is zero there)
+    top = max(float(np.max(np.linalg.eigvalsh(a))) for a in Zx.values())
+    attempts = [{nm: _qeye(a.shape[0]) for nm, a in Zx.items()}]
+    for tol in FACE_TOLERANCES:
+        bases = {}
+        for nm, a in Zx.items():
+            if np.trace(a) <= tol * top:
+                bases[nm] = np.empty((a.shape[0], 0), dtype=object)
+            else:
+                bases[nm] = _rational_face(a, tol)
+        if all(v is not None for v in bases.values()) and not any(
+                all(_same(bases[nm], prev[nm]) for nm in bases) for prev in attempts):
+            attempts.append(bases)
+    best, best_t, best_bases = None, -np.inf, None
+    exact_f = {nm: (np.array(S, dtype=float), np.array(D, dtype=float)) for nm, (S, D) in exact.items()}
+    for bases in attempts:
+        Wr, t = _max_margin_ray(_restricted(exact_f, bases, False), float(margin), target)
+        if Wr is not None and t > best_t:
+            best, best_t, best_bases = Wr, t, bases
+        if Wr is not None and t >= MIN_RAY_MARGIN:
+            break
+    dropped = {} if best_bases is None else {
+        nm: V.shape[0] - V.shape[1] for nm, V in best_bases.items() if V.shape[1] < V.shape[0]}
+    if best is None or best_t < MIN_RAY_MARGIN:
+        return fail(f"no strictly positive definite Farkas ray found (largest margin {best_t:.2g}, "
+                    f"{len(attempts)} faces tried)", best_t, dropped)
+    t1 = time.perf_counter()
+    proved, free_, corr, msg = _exact_check(_restricted(exact, best_bases, True), best, margin)
+    t_exact = time.perf_counter() - t1 + t_build
+    if not proved:
+        return fail(msg, best_t, dropped, corr, t_exact)
+    zs = ("" if not dropped else
+          "; on a face: " + ", ".join(f"{nm} loses {k} dimension(s)" for nm, k in dropped.items()))
+    msg = (f"infeasibility proved in exact rational arithmetic: a Farkas ray with lambda_min >= "
+           f"{best_t:.2g} (sum tr W = 1{zs}), projected exactly onto G^T Z = 0 (correction "
+           f"{corr:.1e} relative), is positive definite (exact LDL^T) with <h, Z> < 0 "
+           f"({'also at margin 0' if free_ else 'at the solved margin'}; exact part {t_exact:.2f} s)")
+    return ExactFarkas(True, free_, best_t, dropped, corr, time.perf_counter() - t0, t_exact, msg)
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and bool(np.all(a == b))
