@@ -360,7 +360,10 @@ def _cmd_masi(args) -> int:
         Path(args.json).write_text(json.dumps({
             "example": ex.name, "x0": None if x0 is None else np.asarray(x0).tolist(),
             "value": res.value, "upper": res.upper, "upper_verdict": res.upper_verdict,
-            "history": [{"delta_max": v.parameter, "verdict": v.verdict} for v in res.history]}, indent=2) + "\n")
+            "infeasible": res.infeasible, "bounded": None if res.bounded is None else
+            {"from": res.bounded[0], "radius": res.bounded[1]},
+            "history": [{"delta_max": v.parameter, "verdict": v.verdict, "radius": v.radius}
+                        for v in res.history]}, indent=2) + "\n")
     return EXIT_OK if res.value is not None else EXIT_PROBLEM
 
 
@@ -538,8 +541,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_cmd_offline_run)
 
     p = sub.add_parser("masi", help="largest sampling interval for which Theorem 1 is certified feasible",
-                       description="Certified bisection on delta_max: feasibility from a numpy-checked "
-                                   "certificate, infeasibility from a numpy-checked Farkas certificate. "
+                       description="Certified bisection on delta_max: feasibility from a point whose every "
+                                   "block's smallest eigenvalue exceeds its floating-point error bound, "
+                                   "infeasibility only from a Farkas ray proved in exact rational arithmetic "
+                                   "(a ray that only bounds the feasible set is reported with its radius). "
+                                   "Every backend is tried before a point counts as not certified, and "
+                                   "points above the first failure are probed. "
                                    "Exit code 1 when not even --lo is certified feasible.")
     _add_source(p)
     p.add_argument("--state", metavar="X1,X2,...", help="the state for (13a), (13b) (default: the example's x0)")

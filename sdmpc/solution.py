@@ -7,10 +7,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .formulation.certificate import Certificate, FarkasEvidence, certify, check_farkas
+from .formulation.exact import prove_infeasible
 
 __all__ = ["LMISolution", "RawResult", "STATUSES", "make_solution"]
 
-STATUSES = ("optimal", "inaccurate", "infeasible", "failed")
+#: "infeasible" only with an exact proof; "no_point_within_radius": the solver's Farkas ray
+#: bounds the feasible set away from the origin (``farkas.radius``) but was not proved
+STATUSES = ("optimal", "inaccurate", "infeasible", "no_point_within_radius", "failed")
 
 
 @dataclass
@@ -70,6 +73,7 @@ class LMISolution:
     y: np.ndarray | None = field(default=None, repr=False)
     Z: np.ndarray | None = field(default=None, repr=False)
     notes: list = field(default_factory=list)
+    reason: str = ""             # which part of the status rule decided a non-optimal status
 
     @property
     def gamma(self) -> float:
@@ -102,13 +106,23 @@ def make_solution(form, raw: RawResult, h: np.ndarray, scale: float, x: np.ndarr
     if raw.outcome == "infeasible":
         t0 = time.perf_counter()
         ev = check_farkas(form, h, raw.Z)
+        if raw.Z is not None and ev.h_dot_z < 0:
+            ev.proof = prove_infeasible(form, h, raw.Z, x)
         sol.certificate_time = time.perf_counter() - t0
         sol.farkas = ev
-        if ev.verified:
+        if ev.proved:
             sol.status = "infeasible"
-            sol.notes.append(ev.message)
+            sol.notes.append(ev.proof.message)
+        elif ev.verified:
+            sol.status = "no_point_within_radius"
+            sol.reason = (f"the solver's Farkas ray excludes feasible points with ||y|| < {ev.radius:.3g} "
+                          f"(normalised unknowns) but does not prove infeasibility")
+            why = "" if ev.proof is None else f"; exact proof: {ev.proof.message}"
+            sol.notes.append(f"solver reported infeasible ({raw.solver_status}): no feasible point within "
+                             f"radius {ev.radius:.3g}, not proved infeasible{why}")
         else:
             sol.status = "failed"
+            sol.reason = "infeasibility claimed but neither proved nor bounded"
             sol.notes.append(f"solver reported infeasible ({raw.solver_status}) but its certificate "
                              f"did not verify: {ev.message}")
         return sol

@@ -19,10 +19,12 @@ the duality gap ``c^T y + <h, Z>`` is recomputed from the solver's dual blocks, 
 ``max(1, |c^T y|)``, together with the dual residual and the dual PSD violation.
 
 Infeasibility (a Farkas certificate). A Z >= 0 with ``G^T vec(Z) = 0`` and ``<h, Z> < 0`` proves
-that no y gives S(y) >= 0. The solver's Z is projected onto the PSD cone (exactly PSD) and
+that no y gives S(y) >= 0. In floating point: the solver's Z is projected onto the PSD cone and
 normalised to <h, Z> = -1; then every feasible y must satisfy ``y^T r >= 1`` with
-``r = G^T vec(Z)``, so no feasible point exists with ``||y||_2 < 1 / ||r||_2``. The claim is
-accepted when that radius exceeds :data:`FARKAS_RADIUS`.
+``r = G^T vec(Z)``, so no feasible point exists with ``||y||_2 < 1 / ||r||_2`` — a radius bound
+(:func:`check_farkas`, ``verified`` when the radius exceeds :data:`FARKAS_RADIUS`), which is
+all a residual r != 0 can give. A proof needs exact arithmetic:
+:func:`sdmpc.formulation.exact.prove_infeasible`.
 """
 from __future__ import annotations
 
@@ -70,11 +72,26 @@ class Certificate:
 
 @dataclass
 class FarkasEvidence:
+    """What a solver's infeasibility claim is worth, checked by sdmpc.
+
+    ``verified``: the floating-point check passes, i.e. no feasible point with ``||y|| <
+    radius`` (normalised unknowns) for a radius of at least :data:`FARKAS_RADIUS` — a bound,
+    not a proof (the stabilisation problem is invariant under scaling up, so its feasible
+    points may all lie further out). ``proof``: the exact rational verification of
+    :func:`sdmpc.formulation.exact.prove_infeasible` (None if not attempted); only
+    ``proved`` makes a solution "infeasible".
+    """
+
     verified: bool
     radius: float                # no feasible y with ||y|| < radius
     psd_clip: float              # relative size of the negative part removed from Z
     h_dot_z: float               # <h, Z> before normalisation (must be < 0)
     message: str
+    proof: object = None         # sdmpc.formulation.exact.ExactFarkas, or None
+
+    @property
+    def proved(self) -> bool:
+        return self.proof is not None and bool(self.proof.proved)
 
 
 def _group_eigs(mats):

@@ -33,6 +33,7 @@ problem data): :func:`prove_infeasible` says so and returns no proof.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from fractions import Fraction
 from math import lcm
@@ -51,7 +52,7 @@ RAY_BITS = 60
 #: exact projection moves the ray by about the auxiliary solver's residual (~1e-9)
 MIN_RAY_MARGIN = 1e-7
 #: relative eigenvalue levels below which the solver's ray is read as zero (faces tried)
-FACE_TOLERANCES = (1e-7, 1e-6, 1e-5, 1e-4)
+FACE_TOLERANCES = (1e-6, 1e-4)
 #: largest denominator, and largest rounding, of a face's rational null vectors
 FACE_DENOMINATOR = 12
 FACE_ROUNDING = 0.05
@@ -333,7 +334,10 @@ def _max_margin_ray(restricted: dict, margin: float, target: float):
     cons += [w - t * np.eye(w.shape[0]) >> 0 for w in W.values()]
     prob = cp.Problem(cp.Maximize(t), cons)
     try:
-        prob.solve(solver="CLARABEL")
+        with warnings.catch_warnings():
+            # an inaccurate auxiliary ray is harmless: only the exact checks decide
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver="CLARABEL")
     except cp.error.SolverError:
         return None, 0.0
     if prob.status not in ("optimal", "optimal_inaccurate") or t.value is None:
