@@ -62,7 +62,8 @@ class StrictMargin:
 
 
 def strict_margin(form, y: np.ndarray, h: np.ndarray) -> StrictMargin:
-    """lambda_min of each block S_b(y) = (h + G y)_b against a floating-point error bound.
+    """lambda_min of each block S_b(y) = (h + G y)_b (for the strict blocks (13c), (13d):
+    of -F_b = S_b + margin I) against a floating-point error bound.
 
     The bound is Weyl's inequality applied to the two roundings: forming S entrywise (each
     entry a sum of at most p terms: |error| <= p u (|h| + |G| |y|), p the largest row count
@@ -78,7 +79,10 @@ def strict_margin(form, y: np.ndarray, h: np.ndarray) -> StrictMargin:
     for b, Sb, Eb in zip(form.blocks, form.block_matrices(S), form.block_matrices(E)):
         lam = np.linalg.eigvalsh(0.5 * (Sb + Sb.T))
         bound = float(np.linalg.norm(Eb) + b.size * _UNIT_ROUNDOFF * np.max(np.abs(lam)))
-        out[b.name] = (float(lam[0]), bound)
+        # a strict block's S carries the form's exact margin (S = -F - margin I): -F's own
+        # smallest eigenvalue is lambda_min(S) + margin, and -F > 0 is what Theorem 1 asks
+        strict = form.margin if b.kind in ("13c", "13d", "nest") else 0.0
+        out[b.name] = (float(lam[0]) + strict, bound)
     worst = min(out, key=lambda k: out[k][0] - out[k][1])
     ok = all(lam > bd for lam, bd in out.values())
     return StrictMargin(ok, worst, out[worst][0], out[worst][1], out)
@@ -253,7 +257,8 @@ def bisect_feasible(make_problem, lo: float, hi: float, x0=None, *, rtol: float 
         if bad - good <= rtol * abs(good):
             # solver success is not monotone: look above the failure before reporting
             above = None
-            if scan and bad < hi:
+            # a proof is final: feasibility is monotone in the parameter, so nothing above it
+            if scan and bad < hi and bad_verdict != "infeasible":
                 for val in np.geomspace(bad * (1 + 2 * rtol), hi, scan + 1)[:-1]:
                     if val >= hi or val <= bad:
                         continue

@@ -115,8 +115,8 @@ def make_solution(form, raw: RawResult, h: np.ndarray, scale: float, x: np.ndarr
             sol.notes.append(ev.proof.message)
         elif ev.verified:
             sol.status = "no_point_within_radius"
-            sol.reason = (f"the solver's Farkas ray excludes feasible points with ||y|| < {ev.radius:.3g} "
-                          f"(normalised unknowns) but does not prove infeasibility")
+            sol.reason = (f"no feasible point within radius {ev.radius:.3g} of the normalised unknowns "
+                          f"(the solver's Farkas ray), but infeasibility is not proved")
             why = "" if ev.proof is None else f"; exact proof: {ev.proof.message}"
             sol.notes.append(f"solver reported infeasible ({raw.solver_status}): no feasible point within "
                              f"radius {ev.radius:.3g}, not proved infeasible{why}")

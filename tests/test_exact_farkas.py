@@ -74,22 +74,17 @@ def test_a_ray_never_proves_a_feasible_problem_infeasible(pendulum_form):
     assert not res.proved, res.message
 
 
-def test_radius_bound_alone_is_its_own_status(spring_mass_stab_raw):
-    """The spring-mass stabilisation problem at delta_max = 0.2: Clarabel's ray bounds the
-    feasible set (radius 5.7e6 measured) but no exact proof is found, so the status is
-    "no_point_within_radius" with the radius — never "infeasible"."""
-    form, raw = spring_mass_stab_raw
-    sol = sdmpc.solution.make_solution(form, raw, form.h0, 1.0, np.zeros(form.n), "clarabel")
+def test_radius_bound_alone_is_its_own_status(pendulum):
+    """An Algorithm 1 step whose nesting block cannot hold (M < 1e-3 I with x = [1, 0] in the
+    ellipsoid): the solvers' rays pass the floating-point check (radii 3.7e6 clarabel, 6.6e8
+    cvxopt, measured) but the nesting block has no exact form (M_prev is not problem data),
+    so the status is "no_point_within_radius" with the radius — never "infeasible"."""
+    form = sdmpc.formulate(pendulum.problem, nesting=True)
+    sol = sdmpc.backends.get("cvxopt").setup(form).solve([1.0, 0.0], M_prev=1e-3 * np.eye(2))
     assert "no_point_within_radius" in STATUSES
     assert sol.status == "no_point_within_radius", sol.message
     assert sol.farkas.verified and sol.farkas.radius >= 1e6 and not sol.farkas.proved
-    assert "not proved infeasible" in sol.message and sol.reason
-
-
-@pytest.fixture(scope="module")
-def spring_mass_stab_raw():
-    form = stabilisation_form(sdmpc.examples.spring_mass().problem, margin=1e-9)
-    return form, sdmpc.backends.get("clarabel").setup(form).solve_conic(form.h0)
+    assert "not proved infeasible" in sol.message and "radius" in sol.reason
 
 
 def test_nesting_forms_are_not_claimed(pendulum):

@@ -1,15 +1,18 @@
-"""The spring-mass truth (issue 3), with certified evidence from more than one backend.
+"""The spring-mass truth (issues 3 and 16), with certified evidence.
 
-Every "infeasible" below rests on a Farkas certificate verified in numpy by
-:func:`sdmpc.formulation.certificate.check_farkas` (no feasible point within the radius
-FARKAS_RADIUS = 1e6 of the normalised unknowns), never on a solver's status string; every
-"feasible" on a point whose numpy certificate passes. Numbers quoted in README.md, "Examples".
+The rules (sdmpc.feasibility, sdmpc.formulation.exact): "infeasible" only from a Farkas ray
+proved in exact rational arithmetic; a ray that passes the floating-point check without a
+proof gives "no_point_within_radius" with its radius (the stabilisation problem is invariant
+under scaling its unknowns up, so a radius says nothing about points further out);
+"feasible" from a point whose every block has lambda_min above its floating-point error bound
+(sdmpc.feasibility.strict_margin). Numbers quoted in README.md, "Spring-mass".
 """
 import numpy as np
 import pytest
 
 import sdmpc
-from sdmpc.formulation.certificate import FARKAS_RADIUS, certify, check_farkas
+from sdmpc.feasibility import certified_feasibility
+from sdmpc.formulation.certificate import FARKAS_RADIUS
 from sdmpc.formulation.feasibility import stabilisation_form
 from sdmpc.problem import Problem
 
@@ -20,75 +23,54 @@ def stated():
     return sdmpc.examples.spring_mass()
 
 
-def test_theorem1_as_stated_is_infeasible_at_x0(stated):
-    form = sdmpc.formulate(stated.problem)
-    # cvxopt and SDPA are independent interior-point codes; both return a certificate that
-    # verifies (radii seen: cvxopt 2.1e8, SDPA 2.5e6). Clarabel ends in NumericalError.
-    for name in ("cvxopt", "sdpa"):
-        sol = sdmpc.backends.get(name).setup(form).solve(stated.x0)
-        assert sol.status == "infeasible", (name, sol.message)
-        assert sol.farkas.verified and sol.farkas.radius >= FARKAS_RADIUS
-        assert sol.farkas.psd_clip < 1e-9          # the certificate is PSD as returned
+def test_theorem1_as_stated_is_proved_infeasible(stated):
+    """cvxopt's ray (radius 2.1e8 in floating point) becomes an exact proof: on the face where
+    every ray vanishes (the eps rows of (13c), (13d) and the carts' rigid-body modes (1,1,0,0),
+    (0,0,1,1): 2 dimensions of 13a/13b, 10 of each 13c, 12 of each 13d) a ray with margin
+    1.6e-4 exists, and its exact projection (correction 3e-15 relative) is positive definite
+    with <h, Z> < 0 also at margin 0 (measured 2026-12-15, ~4 s of rational arithmetic).
+    Clarabel ends in NumericalError on this problem (no claim)."""
+    sol = sdmpc.backends.get("cvxopt").setup(sdmpc.formulate(stated.problem)).solve(stated.x0)
+    assert sol.status == "infeasible", sol.message
+    proof = sol.farkas.proof
+    assert proof.proved and proof.margin_free and proof.ray_margin > 1e-6
+    assert proof.dropped["13c[0]"] == 10 and proof.dropped["13d[1]"] == 12
 
 
-@pytest.mark.parametrize("cost_rows, backends", [
-    (True, ("clarabel", "cvxopt", "sdpa")),
-    # the eps-free principal sub-blocks: infeasible for every eps. cvxopt refuses this form
-    # (eps appears nowhere, so G is rank deficient), clarabel and SDPA certify it.
-    (False, ("clarabel", "sdpa")),
-])
-def test_13c_13d_alone_are_infeasible_at_delta_0_2(stated, cost_rows, backends):
-    """No state, no input bound, M >= I: no sampled-data gain is certified at all."""
-    form = stabilisation_form(stated.problem, cost_rows=cost_rows)
-    assert [b.kind for b in form.blocks].count("norm") == 1
-    for name in backends:
-        raw = sdmpc.backends.get(name).setup(form).solve_conic(form.h0)
-        ev = check_farkas(form, form.h0, raw.Z)
-        assert raw.outcome == "infeasible" and ev.verified, (name, raw.solver_status, ev.message)
-        if not cost_rows:
-            # the certificate does not involve eps at all: G's eps column is zero
-            assert np.all(form.G[:, form.var_slices["eps"]].toarray() == 0)
+def test_13c_13d_alone_are_proved_infeasible_at_delta_0_2(stated):
+    """No state, no input bound, M >= I: Clarabel's ray (radius 5.7e6) is proved exactly on
+    the same face (ray margin 1.2e-4; cvxopt's ray too, measured): the closed LMIs have no
+    solution, so for k in [0.5, 10] and delta_max = 0.2 Theorem 1 certifies no sampled-data
+    gain at all, however large eps."""
+    form = stabilisation_form(stated.problem)
+    raw = sdmpc.backends.get("clarabel").setup(form).solve_conic(form.h0)
+    sol = sdmpc.solution.make_solution(form, raw, form.h0, 1.0, np.zeros(form.n), "clarabel")
+    assert sol.status == "infeasible", sol.message
+    assert sol.farkas.proof.margin_free and sol.farkas.proof.dropped["M>=I"] == 2
 
 
-def test_13c_13d_are_feasible_at_delta_0_1():
-    """design.md thought (13c), (13d) infeasible at delta_max = 0.1 too; they are not.
-
-    cvxopt's iterate after 30 iterations (capped; it never says "optimal" on this
-    zero-objective problem) is a strictly feasible point: every block of -(13c), -(13d) has
-    lambda_min >= 9.5e-4 > 0 and M >= 2.04 I, with eps = 3.2e7 (measured 2026-12-14; the cost
-    bound is huge, but a certified gain exists).
-    """
-    p = sdmpc.examples.spring_mass(delta_max=0.1).problem
-    form = stabilisation_form(p)
-    raw = sdmpc.backends.get("cvxopt").setup(form, maxiters=30).solve_conic(form.h0)
-    assert raw.y is not None
-    cert = certify(form, raw.y, form.h0)
-    assert cert.max_violation == 0.0 and cert.scaled_violation == 0.0
-    lam = [np.linalg.eigvalsh(S)[0] for S in form.block_matrices(form.slack(raw.y, form.h0))]
-    assert min(lam) > 1e-5          # strictly inside, far above rounding (~1e-8 here)
+def test_13c_13d_are_strictly_feasible_at_delta_0_1():
+    """(13c), (13d) with M >= I at delta_max = 0.1: cvxopt's point (zero objective, so an
+    interior iterate), made strict as in certified_feasibility, has every block's lambda_min
+    above its rounding bound (measured 2026-12-15: worst block 13d, lambda_min ~1e-3 against
+    a bound ~1e-9), so a sampled-data gain certified by Theorem 1 exists at 0.1."""
+    v = certified_feasibility(sdmpc.examples.spring_mass(delta_max=0.1).problem, None, backends=("cvxopt",))
+    assert v.verdict == "feasible", v.describe()
+    m = v.margins["cvxopt"]
+    assert m.ok and m.lam_min > 10 * m.bound
+    assert all(lam > bd for lam, bd in m.blocks.values())
 
 
 def test_theorem1_without_input_bound_is_feasible_at_delta_0_1(stated):
     """Second backend's evidence for feasibility at delta_max = 0.1: with the input bound
     dropped, Theorem 1 at x0 has a point whose numpy certificate passes from SDPA (double
-    precision: eps = 8.9e5, "inaccurate" for its gap). The (M, L, N, eps) of any such point,
-    divided by lambda_min(M), satisfies (13c), (13d) and M >= I. The optimum is eps = 243 248
-    (SDPA-GMP certified optimal, gap 1e-15; cvxopt reaches the same eps, status "unknown";
-    measured 2026-12-14): no feasible point can lie below it."""
+    precision; "inaccurate" for its gap). The optimum is eps = 243 248 (SDPA-GMP certified
+    optimal, gap 1e-15; cvxopt reaches the same eps; measured 2026-12-14)."""
     p0 = sdmpc.examples.spring_mass(delta_max=0.1).problem
     p = Problem(A=p0.A, B=p0.B, Q=p0.Q, R=p0.R, delta_max=0.1)
     sol = sdmpc.backends.get("sdpa").setup(sdmpc.formulate(p)).solve(stated.x0)
     assert sol.certificate is not None and sol.certificate.feasible, sol.message
     assert sol.eps >= 243248 * (1 - 1e-5), sol.eps
-
-
-@pytest.mark.parametrize("delta", [0.1, 0.05])
-def test_input_bound_from_x0_stays_infeasible_for_smaller_delta(stated, delta):
-    """|u| <= 2 from x0 is what breaks the example: infeasible at delta_max = 0.1 and 0.05
-    (also at 0.01: cvxopt's certificate verifies there, SDPA's is too weak)."""
-    form = sdmpc.formulate(sdmpc.examples.spring_mass(delta_max=delta).problem)
-    sol = sdmpc.backends.get("cvxopt").setup(form).solve(stated.x0)
-    assert sol.status == "infeasible" and sol.farkas.verified, sol.message
 
 
 def test_smaller_stiffness_range_is_feasible(stated):

@@ -53,6 +53,8 @@ RAY_BITS = 60
 MIN_RAY_MARGIN = 1e-7
 #: relative eigenvalue levels below which the solver's ray is read as zero (faces tried)
 FACE_TOLERANCES = (1e-6, 1e-4)
+#: largest number of faces tried (the full cone included)
+FACE_LEVELS = 5
 #: largest denominator, and largest rounding, of a face's rational null vectors
 FACE_DENOMINATOR = 12
 FACE_ROUNDING = 0.05
@@ -321,16 +323,20 @@ def _max_margin_ray(restricted: dict, margin: float, target: float):
     blocks = [nm for nm, (S, _) in restricted.items() if S.shape[1]]
     W = {nm: cp.Variable((restricted[nm][0].shape[1],) * 2, symmetric=True) for nm in blocks}
     t = cp.Variable()
-    lin = 0
-    hz = 0
+    A_all, h_all, vecs = [], [], []
     for nm in blocks:
         S, D = restricted[nm]
         r = S.shape[1]
         Af = S.reshape(S.shape[0], r * r)                 # row i: vec(C_i), C-order
-        vecW = cp.vec(W[nm], order="C")
-        lin = lin + Af[1:] @ vecW
-        hz = hz + (Af[0] - margin * D.ravel()) @ vecW
-    cons = [lin == 0, hz <= target, sum(cp.trace(w) for w in W.values()) == 1]
+        A_all.append(Af[1:])
+        h_all.append(Af[0] - margin * D.ravel())
+        vecs.append(cp.vec(W[nm], order="C"))
+    A_all, h_all, vec = np.hstack(A_all), np.concatenate(h_all), cp.hstack(vecs)
+    # on a face many equations become dependent (or vanish): keep an orthonormal basis of
+    # their row space, which the interior-point solver needs
+    U, sv, _ = np.linalg.svd(A_all, full_matrices=False)
+    A_red = U[:, sv > 1e-12 * sv[0]].T @ A_all if sv.size and sv[0] > 0 else np.zeros((0, A_all.shape[1]))
+    cons = [A_red @ vec == 0, h_all @ vec <= target, sum(cp.trace(w) for w in W.values()) == 1]
     cons += [w - t * np.eye(w.shape[0]) >> 0 for w in W.values()]
     prob = cp.Problem(cp.Maximize(t), cons)
     try:
@@ -495,34 +501,42 @@ def prove_infeasible(form, h, Z, x=None) -> ExactFarkas:
     if not (tr > 0 and hz < 0):
         return fail(f"the solver's ray has <h, Z> = {hz:.3g} (must be negative)")
     target = 0.5 * hz / tr                      # <h, Z> at most half the solver's, at tr Z = 1
-    # attempts: the full cone, then faces read off the solver's ray (a face: every ray may be
-    # forced to vanish on a subspace, e.g. eps -> infinity makes the eps Q^-1, eps R^-1 rows of
-    # (13c), (13d) as positive as one likes, so every ray is zero there)
-    top = max(float(np.max(np.linalg.eigvalsh(a))) for a in Zx.values())
-    attempts = [{nm: _qeye(a.shape[0]) for nm, a in Zx.items()}]
-    for tol in FACE_TOLERANCES:
-        bases = {}
-        for nm, a in Zx.items():
-            if np.trace(a) <= tol * top:
-                bases[nm] = np.empty((a.shape[0], 0), dtype=object)
-            else:
-                bases[nm] = _rational_face(a, tol)
-        if all(v is not None for v in bases.values()) and not any(
-                all(_same(bases[nm], prev[nm]) for nm in bases) for prev in attempts):
-            attempts.append(bases)
-    best, best_t, best_bases = None, -np.inf, None
+    # facial reduction: every ray may be forced to vanish on a subspace of a block (e.g. eps ->
+    # infinity makes the eps Q^-1, eps R^-1 rows of (13c), (13d) as positive as one likes, so
+    # every ray is zero there; a mode that no vertex moves gives more). Starting from the full
+    # cone, the max-margin ray's numerical null space (or, first, the solver's ray's) is read
+    # as a rational subspace, and the ray is sought again on the smaller face.
     exact_f = {nm: (np.array(S, dtype=float), np.array(D, dtype=float)) for nm, (S, D) in exact.items()}
-    for bases in attempts:
+    bases = {nm: _qeye(a.shape[0]) for nm, a in Zx.items()}
+    best, best_t, best_bases, tried = None, -np.inf, None, 0
+    guides = [Zx]
+    for _ in range(FACE_LEVELS):
+        tried += 1
         Wr, t = _max_margin_ray(_restricted(exact_f, bases, False), float(margin), target)
         if Wr is not None and t > best_t:
             best, best_t, best_bases = Wr, t, bases
         if Wr is not None and t >= MIN_RAY_MARGIN:
             break
+        if Wr is not None:
+            guides.append({nm: np.array(V, dtype=float) @ Wr[nm] @ np.array(V, dtype=float).T
+                           if nm in Wr else np.zeros((V.shape[0],) * 2) for nm, V in bases.items()})
+        smaller = None
+        for guide in reversed(guides):
+            for tol in FACE_TOLERANCES:
+                cand = _face_of(guide, tol)
+                if cand is not None and _strictly_inside(cand, bases):
+                    smaller = cand
+                    break
+            if smaller is not None:
+                break
+        if smaller is None:
+            break
+        bases = smaller
     dropped = {} if best_bases is None else {
         nm: V.shape[0] - V.shape[1] for nm, V in best_bases.items() if V.shape[1] < V.shape[0]}
     if best is None or best_t < MIN_RAY_MARGIN:
         return fail(f"no strictly positive definite Farkas ray found (largest margin {best_t:.2g}, "
-                    f"{len(attempts)} faces tried)", best_t, dropped)
+                    f"{tried} faces tried)", best_t, dropped)
     t1 = time.perf_counter()
     proved, free_, corr, msg = _exact_check(_restricted(exact, best_bases, True), best, margin)
     t_exact = time.perf_counter() - t1 + t_build
@@ -537,5 +551,21 @@ def prove_infeasible(form, h, Z, x=None) -> ExactFarkas:
     return ExactFarkas(True, free_, best_t, dropped, corr, time.perf_counter() - t0, t_exact, msg)
 
 
-def _same(a: np.ndarray, b: np.ndarray) -> bool:
-    return a.shape == b.shape and bool(np.all(a == b))
+def _face_of(guide: dict, tol: float):
+    """Rational bases of the complement of every block's numerical null space, or None."""
+    top = max(float(np.max(np.linalg.eigvalsh(a))) for a in guide.values())
+    out = {}
+    for nm, a in guide.items():
+        if np.trace(a) <= tol * top:
+            out[nm] = np.empty((a.shape[0], 0), dtype=object)
+        else:
+            out[nm] = _rational_face(a, tol)
+            if out[nm] is None:
+                return None
+    return out
+
+
+def _strictly_inside(new: dict, old: dict) -> bool:
+    """``new`` is a smaller face than ``old``: no block grows and at least one shrinks."""
+    return (all(new[nm].shape[1] <= old[nm].shape[1] for nm in old)
+            and any(new[nm].shape[1] < old[nm].shape[1] for nm in old))
