@@ -91,3 +91,25 @@ def test_nesting_forms_are_not_claimed(pendulum):
     form = sdmpc.formulate(pendulum.problem, nesting=True)
     res = prove_infeasible(form, form.h0, np.ones(form.stack_size), [1.0, 0.0])
     assert not res.proved and "nesting" in res.message
+
+
+def test_exact_positive_definiteness_agrees_with_eigenvalues():
+    """Sylvester's criterion by Bareiss elimination against numpy's eigenvalues on random
+    small rational matrices, PD, singular and indefinite (ties at |lambda| < 1e-9 skipped)."""
+    from fractions import Fraction
+
+    from sdmpc.formulation.exact import _positive_definite
+
+    rng = np.random.default_rng(1)
+    seen = set()
+    for _ in range(300):
+        k = int(rng.integers(1, 7))
+        A = rng.integers(-3, 4, (k, k))
+        S = A @ A.T + int(rng.integers(-2, 3)) * np.eye(k)
+        lam = np.linalg.eigvalsh(S)[0]
+        if abs(lam) < 1e-9:
+            continue
+        got = _positive_definite([[Fraction(int(v), 3) for v in row] for row in S])
+        assert got == (lam > 0), S
+        seen.add(got)
+    assert seen == {True, False}

@@ -110,22 +110,77 @@ def _qinv(a: np.ndarray) -> np.ndarray:
     return aug[:, k:]
 
 
-def _zeros(nv: int, r: int, c: int) -> np.ndarray:
-    return np.full((nv + 1, r, c), _ZERO, dtype=object)
+class _Exact:
+    """An exact rational array as (Python-integer object array, common denominator): sums and
+    products stay in integers (an order of magnitude faster than Fraction arithmetic, which
+    reduces by a gcd at every operation); Fractions are made once, at the end."""
+
+    __slots__ = ("a", "d")
+
+    def __init__(self, a, d=1):
+        self.a, self.d = a, d
+
+    @classmethod
+    def of(cls, q: np.ndarray) -> "_Exact":
+        """From an array of Fractions (or ints)."""
+        flat = [Fraction(v) for v in q.ravel()]
+        d = lcm(*(v.denominator for v in flat)) if flat else 1
+        return cls(np.array([v.numerator * (d // v.denominator) for v in flat], dtype=object).reshape(q.shape), d)
+
+    @classmethod
+    def zeros(cls, shape) -> "_Exact":
+        return cls(np.zeros(shape, dtype=object) * 0)
+
+    def _common(self, other):
+        d = lcm(self.d, other.d)
+        return self.a * (d // self.d), other.a * (d // other.d), d
+
+    def __add__(self, other):
+        x, y, d = self._common(other)
+        return _Exact(x + y, d)
+
+    def __sub__(self, other):
+        x, y, d = self._common(other)
+        return _Exact(x - y, d)
+
+    def __neg__(self):
+        return _Exact(-self.a, self.d)
+
+    def __matmul__(self, other):
+        return _Exact(np.matmul(self.a, other.a), self.d * other.d)
+
+    def scale(self, q: Fraction) -> "_Exact":
+        return _Exact(self.a * q.numerator, self.d * q.denominator)
+
+    @property
+    def T(self):
+        return _Exact(np.swapaxes(self.a, -1, -2), self.d)
+
+    def __getitem__(self, idx):
+        return _Exact(self.a[idx], self.d)
+
+    def fractions(self) -> np.ndarray:
+        out = np.full(self.a.shape, _ZERO, dtype=object)
+        for idx in zip(*np.nonzero(self.a != 0)):
+            out[idx] = Fraction(self.a[idx], self.d)
+        return out
 
 
-def _const(a: np.ndarray, nv: int) -> np.ndarray:
-    out = _zeros(nv, *a.shape)
-    out[0] = a
-    return out
+def _cat(parts, axis) -> _Exact:
+    d = lcm(*(p.d for p in parts))
+    return _Exact(np.concatenate([p.a * (d // p.d) for p in parts], axis=axis), d)
 
 
-def _T(e: np.ndarray) -> np.ndarray:
-    return e.transpose(0, 2, 1)
+def _bmat(rows) -> _Exact:
+    return _cat([_cat(r, axis=2) for r in rows], axis=1)
 
 
-def _bmat(rows) -> np.ndarray:
-    return np.concatenate([np.concatenate(r, axis=2) for r in rows], axis=1)
+def _const(a: np.ndarray, nv: int) -> _Exact:
+    """A constant (Fraction) matrix as an affine expression: index 0 of the variable axis."""
+    e = _Exact.of(a)
+    out = np.zeros((nv + 1,) + a.shape, dtype=object) * 0
+    out[0] = e.a
+    return _Exact(out, e.d)
 
 
 # ----------------------------------------------------------------------------- exact blocks
@@ -133,99 +188,106 @@ def _variables(n: int, m: int):
     """(M, L, N, eps) as affine expressions over the ConicForm's layout of y."""
     n_sym = n * (n + 1) // 2
     nv = n_sym + m * n + 2 * n * n + 1
-    M = _zeros(nv, n, n)
+
+    def z(r, c):
+        return np.zeros((nv + 1, r, c), dtype=object) * 0
+
+    M = z(n, n)
     k = 0
     for j in range(n):                      # upper triangle column by column, as in lmi.py
         for i in range(j + 1):
-            M[1 + k, i, j] = M[1 + k, j, i] = _ONE
+            M[1 + k, i, j] = M[1 + k, j, i] = 1
             k += 1
-    L = _zeros(nv, m, n)
+    L = z(m, n)
     for k in range(m * n):                  # column-major
-        L[1 + n_sym + k, k % m, k // m] = _ONE
-    N = _zeros(nv, 2 * n, n)
+        L[1 + n_sym + k, k % m, k // m] = 1
+    N = z(2 * n, n)
     off = n_sym + m * n
     for k in range(2 * n * n):
-        N[1 + off + k, k % (2 * n), k // (2 * n)] = _ONE
-    E = _zeros(nv, 1, 1)
-    E[nv, 0, 0] = _ONE
-    return nv, M, L, N, E
+        N[1 + off + k, k % (2 * n), k // (2 * n)] = 1
+    E = z(1, 1)
+    E[nv, 0, 0] = 1
+    return nv, _Exact(M), _Exact(L), _Exact(N), _Exact(E)
 
 
 def exact_blocks(problem, x, kinds_sizes: dict, scaled: bool):
     """Theorem 1's blocks in exact rationals, unnormalised and without the delta congruence.
 
-    Returns ``{name: (S, D)}`` with ``S`` an object array ``(1 + n_vars, k, k)`` (index 0 the
-    constant term at margin 0, index 1 + i the coefficient of y_i) and ``D`` the k x k
-    rational weight of the margin (the block is ``S - margin * D``); ``kinds_sizes`` maps
-    the names to build to their (kind, size) in the solved form, ``x`` is the state (None for
-    the stabilisation form, whose "norm" block is ``M - I``).
+    Returns ``{name: (S, D)}`` with ``S`` an object array ``(1 + n_vars, k, k)`` of Fractions
+    (index 0 the constant term at margin 0, index 1 + i the coefficient of y_i) and ``D`` the
+    k x k rational weight of the margin (the block is ``S - margin * D``); ``kinds_sizes``
+    maps the names to build to their (kind, size) in the solved form, ``x`` is the state
+    (None for the stabilisation form, whose "norm" block is ``M - I``).
     """
     n, m = problem.n, problem.m
     nv, M, L, N, eps = _variables(n, m)
-    I_n, O_n = _qeye(n), np.full((n, n), _ZERO, dtype=object)
-    E1 = np.concatenate([I_n, O_n])                   # [I; 0]
-    Ed = np.concatenate([I_n, -I_n])                  # [I; -I]
-    Qi, Ri = _qinv(_qmat(problem.Q)), _qinv(_qmat(problem.R))
+    I_n = _qeye(n)
+    E1 = _Exact.of(np.concatenate([I_n, np.full((n, n), _ZERO, dtype=object)]))      # [I; 0]
+    Ed = _Exact.of(np.concatenate([I_n, -I_n]))                                      # [I; -I]
+    Qi, Ri = _Exact.of(_qinv(_qmat(problem.Q))), _Exact.of(_qinv(_qmat(problem.R)))
     d = _q(problem.delta_max)
 
     def Zr(r, c):
-        return _zeros(nv, r, c)
+        return _Exact.zeros((nv + 1, r, c))
+
+    def times_eps(C):                      # a constant matrix times the scalar unknown eps
+        return _Exact(C.a[None] * eps.a[:, :1, :1], C.d * eps.d)
 
     out = {}
     for name, (kind, size) in kinds_sizes.items():
+        zero_w = np.full((size, size), _ZERO, dtype=object)
         if kind == "13a":
             xq = _qmat(np.asarray(x, dtype=float).reshape(-1, 1))
             top = _const(np.concatenate([np.array([[_ONE]], dtype=object), xq.T], axis=1), nv)
-            S = np.concatenate([top, np.concatenate([_const(xq, nv), M], axis=2)], axis=1)
-            out[name] = (S, np.full((size, size), _ZERO, dtype=object))
+            S = _cat([top, _cat([_const(xq, nv), M], axis=2)], axis=1)
+            W = zero_w
         elif kind == "13b":
             j = int(name[name.index("[") + 1:-1])
-            z = np.matmul(_qmat(problem.C[j:j + 1]), M) + np.matmul(_qmat(problem.D[j:j + 1]), L)
-            one = _const(np.array([[_ONE]], dtype=object), nv)
-            out[name] = (_bmat([[one, z], [_T(z), M]]), np.full((size, size), _ZERO, dtype=object))
+            z = _Exact.of(_qmat(problem.C[j:j + 1])) @ M + _Exact.of(_qmat(problem.D[j:j + 1])) @ L
+            S = _bmat([[_const(np.array([[_ONE]], dtype=object), nv), z], [z.T, M]])
+            W = zero_w
         elif kind == "norm":
-            out[name] = (M - _const(I_n, nv), np.full((size, size), _ZERO, dtype=object))
+            S, W = M - _const(I_n, nv), zero_w
         elif kind in ("13c", "13d"):
             l = int(name[name.index("[") + 1:-1])
-            A, B = _qmat(problem.A[l]), _qmat(problem.B[l])
-            U = np.concatenate([np.matmul(A, M), np.matmul(B, L)], axis=2)         # n x 2n
-            V = (np.matmul(E1, U) + np.matmul(_T(U), E1.T) - np.matmul(N, Ed.T) - np.matmul(Ed, _T(N))
-                 - np.matmul(np.matmul(Ed, M), Ed.T))
-            W = np.matmul(_T(U), Ed.T) + np.matmul(Ed, U)
-            ML = np.concatenate([M, Zr(n, n)], axis=1)
-            LT = np.concatenate([Zr(n, m), _T(L)], axis=1)
-            Qe, Re = Qi[None] * eps, Ri[None] * eps      # eps (1 x 1) times the constants
+            A, B = _Exact.of(_qmat(problem.A[l])), _Exact.of(_qmat(problem.B[l]))
+            U = _cat([A @ M, B @ L], axis=2)                                          # n x 2n
+            V = E1 @ U + U.T @ E1.T - N @ Ed.T - Ed @ N.T - Ed @ M @ Ed.T
+            Wm = U.T @ Ed.T + Ed @ U
+            ML = _cat([M, Zr(n, n)], axis=1)
+            LT = _cat([Zr(n, m), L.T], axis=1)
+            Qe, Re = times_eps(Qi), times_eps(Ri)
             if kind == "13c":
                 F = _bmat([
-                    [V + d * W, d * _T(U), ML, LT],
-                    [d * U, -d * M, Zr(n, n), Zr(n, m)],
-                    [_T(ML), Zr(n, n), -Qe, Zr(n, m)],
-                    [_T(LT), Zr(m, n), Zr(m, n), -Re],
+                    [V + Wm.scale(d), U.T.scale(d), ML, LT],
+                    [U.scale(d), -M.scale(d), Zr(n, n), Zr(n, m)],
+                    [ML.T, Zr(n, n), -Qe, Zr(n, m)],
+                    [LT.T, Zr(m, n), Zr(m, n), -Re],
                 ])
                 weights = [_ONE] * (2 * n) + [d] * n + [_ONE] * (n + m)
             else:
                 F = _bmat([
-                    [V, d * _T(U), ML, LT, d * N],
-                    [d * U, -d * M, Zr(n, n), Zr(n, m), Zr(n, n)],
-                    [_T(ML), Zr(n, n), -Qe, Zr(n, m), Zr(n, n)],
-                    [_T(LT), Zr(m, n), Zr(m, n), -Re, Zr(m, n)],
-                    [d * _T(N), Zr(n, n), Zr(n, n), Zr(n, m), -d * M],
+                    [V, U.T.scale(d), ML, LT, N.scale(d)],
+                    [U.scale(d), -M.scale(d), Zr(n, n), Zr(n, m), Zr(n, n)],
+                    [ML.T, Zr(n, n), -Qe, Zr(n, m), Zr(n, n)],
+                    [LT.T, Zr(m, n), Zr(m, n), -Re, Zr(m, n)],
+                    [N.T.scale(d), Zr(n, n), Zr(n, n), Zr(n, m), -M.scale(d)],
                 ])
                 weights = [_ONE] * (2 * n) + [d] * n + [_ONE] * (n + m) + [d] * n
-            keep = list(range(F.shape[1]))
-            if size != F.shape[1]:
+            keep = list(range(F.a.shape[1]))
+            if size != F.a.shape[1]:
                 keep = kept_rows(kind, n, m)
             S = -F[:, keep][:, :, keep]
             w = [weights[i] for i in keep] if scaled else [_ONE] * len(keep)
-            D = np.full((len(keep), len(keep)), _ZERO, dtype=object)
+            W = np.full((len(keep), len(keep)), _ZERO, dtype=object)
             for i, wi in enumerate(w):
-                D[i, i] = wi
-            out[name] = (S, D)
+                W[i, i] = wi
         else:
             raise ValueError(f"block kind {kind!r} has no exact form")
-        if out[name][0].shape[1] != size:
-            raise RuntimeError(f"internal error: exact block {name} has size {out[name][0].shape[1]}, "
+        if S.a.shape[1] != size:
+            raise RuntimeError(f"internal error: exact block {name} has size {S.a.shape[1]}, "
                                f"the form's has {size}")
+        out[name] = (S.fractions(), W)
     return out
 
 
@@ -309,8 +371,30 @@ def _restricted(exact: dict, bases: dict, exact_arithmetic: bool) -> dict:
             S, D, V = (np.array(a, dtype=float) for a in (S, D, V))
         if _is_identity(bases[nm]):
             out[nm] = (S, D)
-        else:
+        elif not exact_arithmetic:
             out[nm] = (np.matmul(np.matmul(V.T[None], S), V[None]), V.T @ D @ V)
+        else:
+            out[nm] = (_congruent_exact(S, V), _congruent_exact(D[None], V)[0])
+    return out
+
+
+def _integer(a: np.ndarray):
+    """(integer object array, common denominator) of a Fraction array."""
+    flat = a.ravel()
+    den = lcm(*(v.denominator for v in flat)) if flat.size else 1
+    return np.array([v.numerator * (den // v.denominator) for v in flat], dtype=object).reshape(a.shape), den
+
+
+def _congruent_exact(S: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """V^T S_i V exactly for a stack S (p, k, k), in Python integers (Fractions only at the end:
+    an order of magnitude faster than Fraction products)."""
+    Si, ds = _integer(S)
+    Vi, dv = _integer(V)
+    prod = np.matmul(np.matmul(Vi.T[None], Si), Vi[None])
+    den = ds * dv * dv
+    out = np.empty(prod.shape, dtype=object)
+    for idx, v in np.ndenumerate(prod):
+        out[idx] = Fraction(v, den)
     return out
 
 
@@ -378,20 +462,23 @@ def _solve_psd_system(K: list, r: list) -> list:
 
 
 def _positive_definite(a: list) -> bool:
-    """Exact LDL^T without pivoting: all pivots > 0 iff a is positive definite (Sylvester)."""
+    """Sylvester's criterion, exactly: every leading principal minor > 0 iff ``a`` (a
+    symmetric matrix of Fractions) is positive definite. The minors are the pivots of
+    Bareiss' fraction-free elimination of the matrix scaled to integers (a positive scaling),
+    which divides exactly and needs no gcd."""
     k = len(a)
-    a = [row[:] for row in a]
+    den = lcm(*(v.denominator for row in a for v in row))
+    m = [[v.numerator * (den // v.denominator) for v in row] for row in a]
+    prev = 1
     for c in range(k):
-        p = a[c][c]
+        p = m[c][c]
         if p <= 0:
             return False
-        for i in range(c + 1, k):          # the lower triangle only: a[i][j], j <= i
-            if a[i][c] != 0:
-                f = a[i][c] / p
-                ai = a[i]
-                for j in range(c + 1, i + 1):
-                    if a[j][c] != 0:
-                        ai[j] -= f * a[j][c]
+        for i in range(c + 1, k):
+            mi, mc, f = m[i], m[c], m[i][c]
+            for j in range(c + 1, k):
+                mi[j] = (mi[j] * p - f * mc[j]) // prev
+        prev = p
     return True
 
 
