@@ -33,7 +33,7 @@ from .problem import Problem, as_positive, as_state
 from .solution import LMISolution, make_solution
 
 __all__ = ["FeasibilityVerdict", "certified_feasibility", "bisect_feasible", "max_sampling_interval",
-           "BisectionResult", "strict_margin", "PROBE_MARGIN", "PROBE_INFLATION"]
+           "BisectionResult", "strict_margin", "PROBE_MARGIN", "PROBE_INFLATION", "CONFIRM_BACKENDS"]
 
 #: margin of (13c), (13d) in the feasibility probes (normalised coordinates): a point of the
 #: tightened problem is a point of Theorem 1's strict LMIs, and its margin stands clear of the
@@ -205,24 +205,38 @@ class BisectionResult:
         else:
             out += "; nothing proved infeasible"
         if self.bounded is not None:
-            out += (f"; from {self.bounded[0]:.6g} on only radius bounds (no feasible point within "
-                    f"{self.bounded[1]:.2g})")
+            r = "" if self.bounded[1] is None else f" (no feasible point within {self.bounded[1]:.2g})"
+            out += f"; from {self.bounded[0]:.6g} on only radius bounds{r}"
         if self.infeasible is None or self.infeasible > self.upper:
             top = "the upper end" if self.infeasible is None else f"{self.infeasible:.6g}"
             out += f"; undecided between {self.value:.6g} and {top}"
         return out
 
 
+#: interior-point backends tried, when available, at every point that the chosen backends
+#: leave uncertified (the upper end of the bracket and the scan above it)
+CONFIRM_BACKENDS = ("clarabel", "cvxopt", "ipm", "sdpa")
+
+
+def _all_backends(names) -> list:
+    avail = set(_backends.available())
+    names = [names] if isinstance(names, str) else list(names)
+    return names + [b for b in CONFIRM_BACKENDS if b in avail and b not in names]
+
+
 def bisect_feasible(make_problem, lo: float, hi: float, x0=None, *, rtol: float = 1e-3,
                     max_iter: int = 60, backends=("clarabel", "cvxopt"), options=None,
-                    scan: int = 4) -> BisectionResult:
+                    scan: int = 6) -> BisectionResult:
     """Certified bisection over a scalar parameter of a family of problems.
 
     ``make_problem(value) -> Problem``; the truly feasible values are assumed to form an
-    interval containing ``lo`` (true for delta_max), but solver success is not: after the
-    bisection, ``scan`` points between the not-certified end and ``hi`` (geometric) are
-    probed, and a certified one restarts the bisection above it. Stops when
-    ``(upper - value) <= rtol * value`` and the scan finds nothing certified above.
+    interval containing ``lo`` (true for delta_max, and for the upper end of an uncertain
+    parameter's range), but solver success is not. So when the bracket has closed, its upper
+    end is checked again with every available interior-point backend
+    (:data:`CONFIRM_BACKENDS`), and ``scan`` points above it (geometric offsets from 4 rtol
+    up to the smallest value proved infeasible, or ``hi``) are probed the same way; a
+    certified one restarts the bisection above it. A value proved infeasible ends the scan
+    (feasibility is monotone).
     """
     lo, hi = float(lo), float(hi)
     if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
@@ -231,9 +245,10 @@ def bisect_feasible(make_problem, lo: float, hi: float, x0=None, *, rtol: float 
     if isinstance(scan, bool) or not isinstance(scan, (int, np.integer)) or scan < 0:
         raise ValueError(f"scan must be an integer >= 0, got {scan!r}")
     history = []
+    every = _all_backends(backends)
 
-    def check(value):
-        v = certified_feasibility(make_problem(value), x0, backends, options)
+    def check(value, names=backends):
+        v = certified_feasibility(make_problem(value), x0, names, options)
         v.parameter = value
         history.append(v)
         return v
@@ -246,46 +261,64 @@ def bisect_feasible(make_problem, lo: float, hi: float, x0=None, *, rtol: float 
                                infeasible=min(proved) if proved else None,
                                bounded=min(bounded) if bounded else None)
 
-    v_lo = check(lo)
+    def proved_limit():
+        return min([v.parameter for v in history if v.verdict == "infeasible"] + [hi])
+
+    def next_failure(value):
+        """The smallest value above ``value`` tried and not certified, with its last verdict."""
+        last = {v.parameter: v for v in history}            # a re-check replaces a check
+        above = sorted(p for p, v in last.items() if p > value and not v.feasible)
+        return (above[0], last[above[0]].verdict) if above else (hi, v_hi.verdict)
+
+    v_lo = check(lo, every)
     if not v_lo.feasible:
         return finish(None, lo, v_lo.verdict)
     v_hi = check(hi)
     if v_hi.feasible:
         return finish(hi, None, None)
     good, bad, bad_verdict = lo, hi, v_hi.verdict
+    names = backends
     for _ in range(max_iter):
         if bad - good <= rtol * abs(good):
-            # solver success is not monotone: look above the failure before reporting
-            above = None
-            # a proof is final: feasibility is monotone in the parameter, so nothing above it
-            if scan and bad < hi and bad_verdict != "infeasible":
-                for val in np.geomspace(bad * (1 + 2 * rtol), hi, scan + 1)[:-1]:
-                    if val >= hi or val <= bad:
-                        continue
-                    v = check(float(val))
-                    if v.feasible:
-                        above = float(val)
-                    elif above is not None:
-                        good, bad, bad_verdict = above, float(val), v.verdict
-                        break
-                else:
-                    if above is not None:
-                        good, bad, bad_verdict = above, hi, v_hi.verdict
-            if above is None:
+            if bad_verdict == "infeasible":
+                break                   # a proof is final
+            # solver success is not monotone: every backend at the upper end, then a scan above
+            found = None
+            v = check(bad, every)
+            if v.feasible:
+                found = bad
+            elif v.verdict != "infeasible" and scan:
+                limit = proved_limit()
+                if limit > bad * (1 + 4 * rtol):
+                    for off in np.geomspace(4 * rtol, limit / bad - 1, scan):
+                        val = float(bad * (1 + off))
+                        if val >= limit:
+                            break
+                        v = check(val, every)
+                        if v.feasible:
+                            found = val
+                            break
+                        if v.verdict == "infeasible":
+                            break
+            if found is None:
                 break
+            # the chosen backends missed a certified point: use every backend from now on
+            good, names = found, every
+            bad, bad_verdict = next_failure(good)
             continue
         mid = 0.5 * (good + bad) if good <= 0 or bad / good < 4 else float(np.sqrt(good * bad))
-        v = check(mid)
+        v = check(mid, names)
         if v.feasible:
             good = mid
         else:
             bad, bad_verdict = mid, v.verdict
+    bad, bad_verdict = next_failure(good)
     return finish(good, bad, bad_verdict)
 
 
 def max_sampling_interval(problem: Problem, x0=None, *, lo: float | None = None, hi: float | None = None,
                           rtol: float = 1e-3, backends=("clarabel", "cvxopt"), options=None,
-                          scan: int = 4) -> BisectionResult:
+                          scan: int = 6) -> BisectionResult:
     """The largest delta_max for which Theorem 1 is certified feasible (bisection).
 
     With ``x0``: the whole Theorem 1 at x0, (13a), (13b) included. Without: (13c), (13d)

@@ -14,7 +14,7 @@ def unstable_single_vertex():
 
 def test_max_sampling_interval_brackets_an_independently_checked_value(unstable_single_vertex):
     p = unstable_single_vertex
-    res = sdmpc.max_sampling_interval(p, rtol=1e-3)
+    res = sdmpc.max_sampling_interval(p, rtol=1e-3, scan=2)
     assert res.value is not None and res.upper is not None
     assert res.upper - res.value <= 1e-3 * res.value
     assert 0.1 < res.value < 1.0
@@ -34,7 +34,7 @@ def test_bisect_over_another_parameter(unstable_single_vertex):
     def make(a):
         return sdmpc.Problem(A=[[[0.0, 1.0], [a, 0.0]]], B=p.B[0], Q=p.Q, R=p.R, delta_max=0.3)
 
-    res = sdmpc.bisect_feasible(make, 0.1, 50.0, rtol=1e-2)
+    res = sdmpc.bisect_feasible(make, 0.1, 50.0, rtol=1e-2, scan=2)
     assert res.value is not None and res.upper is not None and res.value < res.upper
     assert res.history[0].verdict == "feasible"
 
@@ -44,3 +44,45 @@ def test_bad_arguments(unstable_single_vertex):
         sdmpc.bisect_feasible(lambda v: unstable_single_vertex, 1.0, 0.5)
     with pytest.raises(ValueError, match="x0 must be a vector of length 2"):
         certified_feasibility(unstable_single_vertex, x0=[1.0])
+
+
+def test_bisection_does_not_trust_monotone_solver_success(monkeypatch):
+    """A scripted oracle (the algorithm under test, not a solver): truly feasible up to 0.5,
+    but the chosen backends fail in (0.30, 0.32) and are only rescued by the other backends;
+    only radius bounds in (0.5, 0.8); proved infeasible from 0.8. The bisection must look
+    above the failure window, report 0.5 (within rtol) with the proof at 0.8 and the radius
+    bound between, and re-check its upper end with every backend."""
+    from sdmpc import feasibility as F
+
+    calls = []
+
+    def oracle(value, x0, names, options):
+        names = list(names)
+        calls.append((value, names))
+        if value <= 0.5:
+            verdict = "unknown" if (0.30 < value < 0.32 and names == ["a"]) else "feasible"
+        elif value < 0.8:
+            verdict = "no_point_within_radius"
+        else:
+            verdict = "infeasible"
+        return F.FeasibilityVerdict(verdict, {})
+
+    monkeypatch.setattr(F, "certified_feasibility", oracle)
+    monkeypatch.setattr(F, "_all_backends", lambda names: ["a", "b"])
+    res = F.bisect_feasible(lambda v: v, 0.01, 1.0, backends=["a"], rtol=1e-3)
+    assert 0.5 * (1 - 2e-3) <= res.value <= 0.5 < res.upper <= 0.5 * (1 + 2e-3)
+    assert res.infeasible is not None and res.infeasible >= 0.8
+    assert res.bounded is not None and 0.5 < res.bounded[0] < 0.8
+    assert res.upper_verdict == "no_point_within_radius"
+    assert (res.upper, ["a", "b"]) in calls            # the upper end saw every backend
+    assert "undecided between" in res.describe()
+
+
+def test_verdict_margin_is_above_the_rounding_bound(unstable_single_vertex):
+    """A "feasible" verdict states its margin: every block's lambda_min (strict blocks: of
+    -F, the form's margin added back) exceeds its floating-point error bound."""
+    v = certified_feasibility(unstable_single_vertex, backends=["cvxopt"])
+    assert v.verdict == "feasible", v.describe()
+    m = v.margins["cvxopt"]
+    assert m.ok and all(lam > bd > 0 for lam, bd in m.blocks.values())
+    assert "rounding bound" in v.describe()
