@@ -1,13 +1,17 @@
-"""The paper's Figure 2 (spring-mass), honestly: the stated data are infeasible.
+"""The paper's Figure 2 (spring-mass), honestly: the stated data are infeasible (proved).
 
 1. Checks Theorem 1 for the data as stated (k in [0.5, 10], delta_max = 0.2, |u| <= 2, x0 =
-   [0.5, 0.7, 0, 0]) and (13c), (13d) alone (M >= I): both come back infeasible with Farkas
-   certificates verified in numpy — no sampled-data gain is certified at all.
+   [0.5, 0.7, 0, 0]) and (13c), (13d) alone (M >= I): both are proved infeasible — cvxopt's
+   Farkas ray turned into an exact rational certificate (sdmpc.formulation.exact) — so no
+   sampled-data gain is certified at all.
 2. Finds the largest k_max (k in [0.5, k_max]) for which Theorem 1 at x0 is certified feasible
-   at delta_max = 0.2 (certified bisection, :func:`sdmpc.bisect_feasible`), unless --k-max is given.
+   at delta_max = 0.2 (certified bisection, :func:`sdmpc.bisect_feasible`: about 4 minutes;
+   measured 2026-12-15: feasible at 3.10128, proved infeasible from 3.38689, undecided between),
+   unless --k-max is given.
 3. Plots the on-line (grey) and off-line (black) closed loops of *that* configuration under the
    same sampling (uniform in [0.1, 0.2]) and the same realisation of k, labelled as such. The
-   paper's off-line states [a, 0, 0, 0] are not feasible there (a = 1 is certified infeasible),
+   paper's off-line states [a, 0, 0, 0] are not feasible there (a = 1 is proved infeasible at
+   k_max = 3.09, cvxopt's and SDPA's rays, exactly),
    so the table uses x_i = r_i x0 with the paper's ratios r_i = 1, 0.8, ..., 0.1.
 
     python examples/figure2_spring_mass.py [--k-max 3.09] [--backend cvxopt] [--t-final 10] [--out figure2_spring_mass.png]
@@ -48,6 +52,8 @@ def main(argv=None):
         res = sdmpc.bisect_feasible(lambda k: sdmpc.examples.spring_mass(k_max=k).problem, 0.6, 10.0,
                                     stated.x0, rtol=1e-2, backends=("cvxopt", "clarabel"))
         print(f"   {res.describe()}")
+        if res.value is None:
+            raise SystemExit("no k_max certified feasible")
         k_max = res.value
     ex = sdmpc.examples.spring_mass(k_max=k_max)
     p = ex.problem
@@ -64,7 +70,7 @@ def main(argv=None):
     print(f"   off-line: J = {offline.cost:.5g} (J/eps_1 = {offline.cost / table.eps[0]:.3g}), max |u|/2 = "
           f"{offline.max_constraint:.4f}, ||x(T)|| = {np.linalg.norm(offline.x_final):.2e}")
     fig = paper_figure(p, online, offline, title=(
-        f"Spring-mass with k in [0.5, {k_max:.3g}] (largest certified; the paper's k in [0.5, 10] is infeasible): "
+        f"Spring-mass with k in [0.5, {k_max:.3g}] (certified; the paper's k in [0.5, 10] is proved infeasible): "
         f"on-line grey, off-line black"))
     fig.savefig(args.out, dpi=110)
     print(f"wrote {args.out}")

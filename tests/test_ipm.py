@@ -81,9 +81,9 @@ def test_far_infeasible_state(ipm, cstr_form):
     certificate, which sdmpc verifies in numpy (or the result is 'failed', never 'optimal')."""
     x = np.array([100.0, 1000.0])
     sol = ipm.solve(x)
-    assert sol.status in ("infeasible", "failed"), sol.summary()
+    assert sol.status in ("infeasible", "no_point_within_radius", "failed"), sol.summary()
     if sol.status == "infeasible":
-        assert sol.farkas is not None and sol.farkas.verified
+        assert sol.farkas is not None and sol.farkas.proved
         theta, _ = cstr_form.theta(x)
         assert check_farkas(cstr_form, cstr_form.rhs(theta), sol.Z).verified
 

@@ -167,10 +167,10 @@ def test_precheck_names_the_point_and_value(cstr):
 
 def test_infeasible_first_step_stops_the_build(pendulum):
     # |x1| <= 1.5 and (13a) put x inside an ellipsoid within the constraint: [3, 0] is infeasible
-    with pytest.raises(OfflineBuildError, match=r"step 0 .* is infeasible.*Farkas certificate verified") as exc:
+    with pytest.raises(OfflineBuildError, match=r"step 0 .* is infeasible.*proved in exact rational arithmetic") as exc:
         OfflineMPC.build(pendulum.problem, [[3.0, 0.0], [1.0, 0.0]])
     assert exc.value.index == 0
-    assert exc.value.solution.status == "infeasible" and exc.value.solution.farkas.verified
+    assert exc.value.solution.status == "infeasible" and exc.value.solution.farkas.proved
     np.testing.assert_array_equal(exc.value.state, [3.0, 0.0])
 
 

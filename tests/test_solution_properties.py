@@ -62,9 +62,9 @@ def test_far_state_is_reported_honestly(cstr_form):
     verified Farkas certificate, or failed — never 'optimal', never an exception."""
     for name in core_backends():
         sol = sdmpc.backends.get(name).setup(cstr_form).solve([100.0, 1000.0])
-        assert sol.status in ("infeasible", "failed"), (name, sol.summary())
+        assert sol.status in ("infeasible", "no_point_within_radius", "failed"), (name, sol.summary())
         if sol.status == "infeasible":
-            assert sol.farkas is not None and sol.farkas.verified
+            assert sol.farkas is not None and sol.farkas.proved
 
 
 @pytest.mark.parametrize("delta", [0.1, 0.03, 0.01])

@@ -196,7 +196,7 @@ class OnlineMPC:
         if sol is not None and sol.status == "infeasible":
             raise InfeasibleStartError(
                 f"Theorem 1 is infeasible at the initial state x = {_fmt(x)} (backend {self.backend}, "
-                f"Farkas certificate verified in numpy): no sampled-data gain keeps the constraints "
+                f"Farkas certificate proved in exact arithmetic): no sampled-data gain keeps the constraints "
                 f"from this state with delta_max = {self.problem.delta_max:g}", x, sol)
         raise FirstSolveError(
             f"the first solve of Theorem 1 at x = {_fmt(x)} gave no certified solution ({reason}); "
