@@ -57,7 +57,7 @@ def main(argv=None):
         k_max = res.value
     ex = sdmpc.examples.spring_mass(k_max=k_max)
     p = ex.problem
-    print(f"3. closed loops for k in [0.5, {k_max:.4g}] (the largest feasible configuration, NOT the paper's data)")
+    print(f"3. closed loops for k in [0.5, {k_max:.4g}] (certified feasible, NOT the paper's data)")
     states = np.outer(RATIOS, ex.x0)
     table = sdmpc.OfflineMPC.build(p, states, backend=args.backend)
     sim = Simulator(p)
