@@ -30,7 +30,7 @@ from . import backends as _backends
 from .formulation import formulate
 from .formulation.feasibility import stabilisation_form
 from .problem import Problem, as_positive, as_state
-from .solution import LMISolution, make_solution
+from .solution import make_solution
 
 __all__ = ["FeasibilityVerdict", "certified_feasibility", "bisect_feasible", "max_sampling_interval",
            "BisectionResult", "strict_margin", "PROBE_MARGIN", "PROBE_INFLATION", "CONFIRM_BACKENDS"]

@@ -12,7 +12,6 @@ import pytest
 
 import sdmpc
 from sdmpc.feasibility import certified_feasibility
-from sdmpc.formulation.certificate import FARKAS_RADIUS
 from sdmpc.formulation.feasibility import stabilisation_form
 from sdmpc.problem import Problem
 

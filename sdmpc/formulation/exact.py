@@ -8,23 +8,30 @@ and a residual ``G^T Z = r != 0`` proves no more than "no feasible point with ||
 under scaling its unknowns up, so such a radius never proves infeasibility there. This module
 turns a floating-point ray into a proof:
 
-1. **A strictly positive definite ray.** Interior-point rays are low rank (complementary to the
-   near-feasible slack), so any exact correction of ``G^T Z`` would push their zero eigenvalues
-   negative. An auxiliary SDP (CVXPY) finds, in the solver's coordinates, a ray with the
-   largest uniform margin ``Z_b >= t I`` (``tr Z = 1``, ``G^T Z = 0``, ``<h, Z>`` at most half
-   the solver's): with ``t`` far above the rounding of the steps below, exactness survives.
-2. **The exact problem.** Theorem 1's blocks are assembled again, independently of CasADi, in
-   rational arithmetic (:class:`fractions.Fraction`) from the problem's data (every double is
-   an exact rational): unnormalised (x itself, not x/||x||) and without the irrational
-   delta_max^-1/2 congruence, with the margin of the solved form carried over exactly
-   (``m ||x||^2`` times the congruence's ``delta_max`` weights). The normalisation and the
-   congruence are per-block congruences, so the ray maps over as ``P_b Z_b P_b``.
-3. **Exact checks.** The ray is rounded to integers (60 significant bits), projected exactly
-   onto ``G^T Z = 0`` (orthogonal projection solved by exact elimination), and then
-   ``<h, Z> < 0`` is evaluated exactly and every block is shown positive definite by an exact
-   LDL^T (all pivots > 0, Sylvester's criterion).
+1. **The exact problem.** Theorem 1's blocks are assembled again, independently of CasADi, in
+   rational arithmetic (Python integers with a common denominator, then
+   :class:`fractions.Fraction`) from the problem's data (every double is an exact rational):
+   unnormalised (x itself, not x/||x||) and without the irrational delta_max^-1/2 congruence,
+   with the margin of the solved form carried over exactly (``m ||x||^2`` times the
+   congruence's ``delta_max`` weights). The normalisation and the congruence are per-block
+   congruences, so the solver's ray maps over as ``P_b Z_b P_b``.
+2. **A strictly positive definite ray, on a face.** Interior-point rays are low rank, so any
+   exact correction of ``G^T Z`` would push their zero eigenvalues negative. An auxiliary SDP
+   (CVXPY/Clarabel, floating point) finds the ray with the largest uniform margin
+   ``W_b >= t I`` (``Z_b = V_b W_b V_b^T``, ``sum tr W_b = 1``, ``G^T Z = 0``, ``<h, Z>`` at
+   most half the solver's). Often every ray is forced onto a face of the cone (t = 0 on the
+   full cone): e.g. eps -> infinity makes the eps rows of (13c), (13d) as positive as one
+   likes, so every ray vanishes there, and a mode that no vertex moves (the spring-mass carts'
+   rigid-body motion) gives more. Facial reduction: the numerical null space of the best ray so
+   far is read as a rational subspace (reduced row echelon form, entries rounded to small
+   denominators) and the ray is sought again on the smaller face ``V_b`` (exact rational
+   bases), up to :data:`FACE_LEVELS` times. The guess need not be right: only step 3 decides.
+3. **Exact checks.** The ray ``W`` is rounded to integers (60 significant bits), projected
+   exactly onto ``G^T (V W V^T) = 0`` (orthogonal projection solved by exact elimination), and
+   then ``<h, Z> < 0`` is evaluated exactly and every ``W_b`` is shown positive definite by
+   Sylvester's criterion (Bareiss' fraction-free elimination), so ``Z_b = V_b W_b V_b^T >= 0``.
 
-Every step after 1 is exact, so a pass is a proof that the solved LMIs (with the solved form's
+Step 3 is exact, so a pass is a proof that the solved LMIs (with the solved form's
 margin) have no solution; ``margin_free`` says whether ``<h, Z> < 0`` holds with margin 0 too,
 i.e. the closed (non-strict) LMIs are infeasible, and so are the strict ones for every margin.
 Forms with the nesting block of Algorithm 1 are not handled (``M_prev`` is not part of the
