@@ -1,12 +1,16 @@
 """The ``sdmpc`` command (also ``python -m sdmpc``).
 
 Exit codes: 0 success; 1 the run found an infeasible or failed problem (e.g. no backend
-certified an optimum); 2 bad usage or bad input.
+certified an optimum, an infeasible or uncertified first solve); 2 bad usage or bad input.
+Every error ends in one line on stderr naming the argument or field; output files are checked
+before any computation, so a bad ``--json`` path does not cost a run.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 from pathlib import Path
 
@@ -16,9 +20,22 @@ __all__ = ["main", "build_parser"]
 
 EXIT_OK, EXIT_PROBLEM, EXIT_USAGE = 0, 1, 2
 
+#: a closed loop of more sampling intervals than this is refused (a --t-final typo such as 1e9
+#: would otherwise run for days); the guard divides t_final by the mean interval
+MAX_STEPS = 1_000_000
+#: the nominal MPC's condensed QP is dense in the horizon
+MAX_HORIZON = 10_000
+
 
 class UsageError(ValueError):
     """Bad command-line input (exit code 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (the contract of every sdmpc error), pointing to --help."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -33,9 +50,18 @@ def _load(args):
     from . import examples
     from .io import load_example
 
-    if args.problem:
-        return load_example(args.problem)
-    return examples.get(args.example or "cstr")
+    # "" is a given (empty) value, not an absent one: it must not select the default
+    if args.problem is not None:
+        try:
+            return load_example(args.problem)
+        except ValueError as exc:
+            raise UsageError(f"--problem: {exc}") from None
+    if args.example is not None:
+        try:
+            return examples.get(args.example)
+        except ValueError as exc:
+            raise UsageError(f"--example: {exc}") from None
+    return examples.get("cstr")
 
 
 def _vector(text: str | None, n: int, what: str):
@@ -47,10 +73,13 @@ def _vector(text: str | None, n: int, what: str):
         raise UsageError(f"--{what} must be {n} comma-separated numbers, got {text!r}") from None
     if v.size != n:
         raise UsageError(f"--{what} must have {n} entries (the problem has n = {n}), got {v.size}")
+    if not np.all(np.isfinite(v)):
+        raise UsageError(f"--{what} must be finite numbers, got {text!r}")
     return v
 
 
 def _sampling(text: str | None, ex):
+    """The sampling schedule of ``--sampling``, checked against the problem's delta_max."""
     from .sim import ConstantSampling, UniformSampling
 
     p = ex.problem
@@ -61,11 +90,60 @@ def _sampling(text: str | None, ex):
         vals = [float(v) for v in rest.split(",")] if rest else []
     except ValueError:
         raise UsageError(f"--sampling: numbers expected after ':', got {text!r}") from None
-    if kind == "uniform" and len(vals) == 2:
-        return UniformSampling(*vals)
-    if kind == "constant" and len(vals) == 1:
-        return ConstantSampling(vals[0])
-    raise UsageError(f"--sampling must be uniform:DMIN,DMAX or constant:DELTA, got {text!r}")
+    try:
+        if kind == "uniform" and len(vals) == 2:
+            sampling = UniformSampling(*vals)
+        elif kind == "constant" and len(vals) == 1:
+            sampling = ConstantSampling(vals[0])
+        else:
+            raise UsageError(f"--sampling must be uniform:DMIN,DMAX or constant:DELTA, got {text!r}")
+        sampling.validate(p)
+    except UsageError:
+        raise
+    except ValueError as exc:
+        raise UsageError(f"--sampling {text}: {exc}") from None
+    return sampling
+
+
+def _t_final(value: float, sampling) -> float:
+    """``--t-final``: finite, positive, and not more than :data:`MAX_STEPS` mean intervals."""
+    from .sim import ConstantSampling, UniformSampling
+
+    if not (math.isfinite(value) and value > 0):
+        raise UsageError(f"--t-final must be a finite positive number of seconds, got {value!r}")
+    if isinstance(sampling, ConstantSampling):
+        mean = sampling.delta
+    elif isinstance(sampling, UniformSampling):
+        mean = 0.5 * (sampling.delta_min + sampling.delta_max)
+    else:  # pragma: no cover - the CLI builds only the two above
+        return value
+    if value / mean > MAX_STEPS:
+        raise UsageError(f"--t-final {value:g} would take about {value / mean:.3g} sampling intervals of "
+                         f"mean length {mean:g} s; the limit is {MAX_STEPS:g}")
+    return value
+
+
+def _backend_names(text: str, flag: str) -> list:
+    """``"clarabel,cvxopt+scs"`` -> names, each a known backend or chain; UsageError otherwise."""
+    from . import backends
+
+    names = [b.strip().lower() for b in text.split(",")]
+    if not any(names):
+        raise UsageError(f"{flag} is empty; give backend names such as clarabel,cvxopt (known: {backends.names()})")
+    if "" in names:
+        raise UsageError(f"{flag} {text!r} has an empty name between commas")
+    for b in names:
+        try:
+            backends.members(b)
+        except ValueError as exc:
+            raise UsageError(f"{flag} {b!r}: {exc}") from None
+    return names
+
+
+def _backend_name(text: str, flag: str) -> str:
+    if "," in text:
+        raise UsageError(f"{flag} takes one backend (a chain is written a+b), got {text!r}")
+    return _backend_names(text, flag)[0]
 
 
 def _uncertainty(text: str | None):
@@ -84,14 +162,17 @@ def _uncertainty(text: str | None):
     raise UsageError(f"--uncertainty must be random, vertex:L or weights:A1,A2,..., got {text!r}")
 
 
-def _backend_options(items) -> dict:
-    """``["scs.max_iters=5000", "clarabel.verbose=true"]`` -> {"scs": {"max_iters": 5000}, ...}."""
+def _backend_options(items, run: list) -> dict:
+    """``["scs.max_iters=5000", "clarabel.verbose=true"]`` -> {"scs": {"max_iters": 5000}, ...};
+    each BACKEND must be one of ``run`` (an option for a backend that does not run would be lost)."""
     out = {}
     for item in items or ():
         key, sep, raw = item.partition("=")
         name, dot, opt = key.partition(".")
         if not (sep and dot and name and opt):
             raise UsageError(f"--option must look like BACKEND.NAME=VALUE, got {item!r}")
+        if name.strip().lower() not in run:
+            raise UsageError(f"--option {item!r}: backend {name!r} is not among the backends of this run {run}")
         try:
             value = json.loads(raw)
         except json.JSONDecodeError:
@@ -109,15 +190,67 @@ def _fmt(value, spec):
 
 
 def _print_rows(console, title, columns, rows):
-    """A rich table (plain aligned text when output is not a terminal)."""
+    """A rich table (plain aligned text when output is not a terminal). Cells and title are
+    plain Text: a message such as "x = [nan, 1.0]" is data, not rich markup."""
     from rich.table import Table
+    from rich.text import Text
 
-    table = Table(title=title, show_lines=False)
+    table = Table(title=Text(title), show_lines=False)
     for name, _, justify in columns:
         table.add_column(name, justify=justify)
     for r in rows:
-        table.add_row(*[fmt(r) for _, fmt, _ in columns])
+        table.add_row(*[Text(str(fmt(r))) for _, fmt, _ in columns])
     console.print(table)
+
+
+def _print_reason(console, who: str, why: str):
+    """``  who: why`` with ``who`` in bold; neither is read as markup."""
+    from rich.text import Text
+
+    console.print(Text.assemble("  ", (who, "bold"), ": ", why), highlight=False)
+
+
+def _check_outputs(args) -> None:
+    """Every output file the command will write (``args.outputs`` names the options) must be
+    writable now, before any computation, and must not be one of its input files."""
+    inputs = {}
+    for flag in ("problem", "table", "states"):
+        value = getattr(args, flag, None)
+        if value:
+            inputs[Path(value).resolve()] = f"--{flag}"
+    seen = dict(inputs)
+    for attr in getattr(args, "outputs", ()):
+        value = getattr(args, attr, None)
+        if value is None:
+            continue
+        flag = f"--{attr}"
+        path = Path(value)
+        if not value.strip():
+            raise UsageError(f"{flag}: the path is empty")
+        if path.is_dir():
+            raise UsageError(f"{flag} {value!r} is a directory; give a file name")
+        folder = path.parent
+        if not folder.is_dir():
+            raise UsageError(f"{flag} {value!r}: the folder {str(folder)!r} does not exist")
+        if not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+            raise UsageError(f"{flag} {value!r} is not writable")
+        if path.resolve() in seen:
+            raise UsageError(f"{flag} {value!r} is the same file as {seen[path.resolve()]}; it would be overwritten")
+        seen[path.resolve()] = flag
+        if attr == "plot" and path.suffix:
+            from matplotlib.backend_bases import FigureCanvasBase
+
+            kinds = FigureCanvasBase.get_supported_filetypes()
+            if path.suffix[1:].lower() not in kinds:
+                raise UsageError(f"{flag} {value!r}: matplotlib cannot write {path.suffix!r} files; "
+                                 f"use one of {sorted('.' + k for k in kinds)}")
+
+
+def _write_text(path: str, text: str, flag: str) -> None:
+    try:
+        Path(path).write_text(text)
+    except OSError as exc:  # checked before the run, but the disk may fill or the folder vanish
+        raise UsageError(f"{flag} {path!r}: cannot write: {exc.strerror or exc}") from None
 
 
 def _console():
@@ -135,22 +268,30 @@ def _cmd_compare(args) -> int:
     from . import backends
     from .compare import compare_backends
 
+    if not (math.isfinite(args.time_budget) and args.time_budget >= 0):
+        raise UsageError(f"--time-budget must be a finite number of seconds >= 0, got {args.time_budget!r}")
     ex = _load(args)
     x = _vector(args.state, ex.problem.n, "state")
     if x is None:
         if ex.x0 is None:
             raise UsageError(f"example {ex.name!r} has no x0: give --state")
         x = ex.x0
-    names = None
-    if args.backends:
-        names = [b.strip().lower() for b in args.backends.split(",") if b.strip()]
-        unknown = [b for b in names if (backends.reason(b) or "").startswith("unknown backend")
-                   or any(m not in backends.names() for m in b.split("+"))]
-        if unknown:
-            raise UsageError(f"--backends: unknown backend(s) {unknown}; known: {backends.names()}")
+    names = None if args.backends is None else _backend_names(args.backends, "--backends")
+    todo = names or backends.names()
+    options = _backend_options(args.option, todo)
+    if args.closed_loop:
+        # everything the closed loops need is checked before the first solve
+        from .compare import CONTROLLERS
+
+        controllers = [c.strip() for c in args.controllers.split(",")]
+        wrong = [c for c in controllers if c not in CONTROLLERS]
+        if wrong or not controllers:
+            raise UsageError(f"--controllers must be a comma-separated list of {', '.join(CONTROLLERS)}; "
+                             f"got {args.controllers!r}")
+        sampling = _sampling(args.sampling, ex)
+        t_final = _t_final(args.t_final, sampling)
     console = _console()
     with Progress(console=Console(stderr=True), transient=True) as bar:
-        todo = names or backends.names()
         task = bar.add_task("solving", total=len(todo))
 
         def progress(name):
@@ -160,7 +301,7 @@ def _cmd_compare(args) -> int:
             progress.started = True
         progress.started = False
         result = compare_backends(ex.problem, x, names, repeat=args.repeat, progress=progress,
-                                  options=_backend_options(args.option), time_budget=args.time_budget)
+                                  options=options, time_budget=args.time_budget)
         bar.advance(task)
     out = {"example": ex.name, "problem": ex.problem.fingerprint(), **result.to_dict()}
 
@@ -183,18 +324,17 @@ def _cmd_compare(args) -> int:
     _print_rows(console, title, cols, result.rows)
     for r in result.rows:
         if r["reason"]:
-            console.print(f"  [bold]{r['backend']}[/bold]: {r['reason']}", highlight=False)
+            _print_reason(console, r["backend"], r["reason"])
     ok = result.any_optimal
     if args.closed_loop:
         from .compare import CLOSED_LOOP_FIELDS, compare_closed_loop
         from .mpc.base import GAMMA_SLACK
 
-        controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
         runnable = [r["backend"] for r in result.rows if r["status"] not in ("unavailable", "error")]
         with Progress(console=Console(stderr=True), transient=True) as bar:
             task = bar.add_task("closed loops", total=None)
-            rows = compare_closed_loop(ex, runnable, controllers, seed=args.seed, t_final=args.t_final,
-                                       sampling=_sampling(args.sampling, ex), x0=x,
+            rows = compare_closed_loop(ex, runnable, controllers, seed=args.seed, t_final=t_final,
+                                       sampling=sampling, x0=x,
                                        progress=lambda name: bar.update(task, description=f"closed loop {name}"))
         cl_cols = [
             ("controller", lambda r: r["controller"], "left"),
@@ -213,16 +353,17 @@ def _cmd_compare(args) -> int:
                              "nominal: no bound)", cl_cols, rows)
         for r in rows:
             if r["error"]:
-                console.print(f"  [bold]{r['controller']}/{r['backend']}[/bold]: {r['error']}", highlight=False)
+                _print_reason(console, f"{r['controller']}/{r['backend']}", r["error"])
+                ok = False   # a controller that could not run its loop is a failed problem
         out["closed_loop"] = [{k: r[k] for k in CLOSED_LOOP_FIELDS} for r in rows]
         online_bad = [r for r in rows if r["controller"] == "online" and r["J"] is not None
                       and r["J"] > r["gamma0"] * (1 + GAMMA_SLACK)]
         if online_bad:
-            console.print("[bold red]!!! on-line MPC exceeded its guaranteed cost bound[/bold red]")
+            console.print("!!! on-line MPC exceeded its guaranteed cost bound", style="bold red", markup=False)
             ok = False
     if args.json:
-        Path(args.json).write_text(json.dumps(out, indent=2, default=float) + "\n")
-        console.print(f"wrote {args.json}")
+        _write_text(args.json, json.dumps(out, indent=2, default=float) + "\n", "--json")
+        console.print(f"wrote {args.json}", markup=False, highlight=False)
     return EXIT_OK if ok else EXIT_PROBLEM
 
 
@@ -233,15 +374,26 @@ def _controller(args, ex):
 
     p = ex.problem
     if args.controller == "online":
-        return OnlineMPC(p, backend=args.backend)
+        return OnlineMPC(p, backend=_backend_name(args.backend, "--backend"))
     if args.controller == "offline":
-        if getattr(args, "table", None):
-            return OfflineMPC.load(args.table, problem=p)
+        if getattr(args, "table", None) is not None:
+            return _load_table(args.table, p)
         if ex.offline_states is None:
             raise UsageError(f"example {ex.name!r} has no offline_states: give --table")
-        return OfflineMPC.build(p, ex.offline_states, backend=args.backend)
+        return OfflineMPC.build(p, ex.offline_states, backend=_backend_name(args.backend, "--backend"))
     from .baselines import NominalMPC
+    if not 1 <= args.horizon <= MAX_HORIZON:
+        raise UsageError(f"--horizon must be an integer in [1, {MAX_HORIZON}], got {args.horizon}")
     return NominalMPC(p, horizon=args.horizon)
+
+
+def _load_table(path: str, problem):
+    from .mpc.offline import OfflineMPC
+
+    try:
+        return OfflineMPC.load(path, problem=problem)
+    except ValueError as exc:
+        raise UsageError(f"--table: {exc}") from None
 
 
 def _run_and_report(args, ex, ctrl) -> int:
@@ -253,7 +405,8 @@ def _run_and_report(args, ex, ctrl) -> int:
     x0 = ex.x0 if x0 is None else x0
     if x0 is None:
         raise UsageError(f"example {ex.name!r} has no x0: give --x0")
-    traj = simulate(ex.problem, ctrl, x0, args.t_final, sampling=_sampling(args.sampling, ex),
+    sampling = _sampling(args.sampling, ex)
+    traj = simulate(ex.problem, ctrl, x0, _t_final(args.t_final, sampling), sampling=sampling,
                     uncertainty=_uncertainty(args.uncertainty), seed=args.seed)
     kind = type(ctrl).__name__
     gamma0 = initial_bound(ctrl)
@@ -262,21 +415,26 @@ def _run_and_report(args, ex, ctrl) -> int:
     print(f"  J = {traj.cost:.6g}", end="")
     if gamma0 is not None:
         label = "gamma(t0)" if kind == "OnlineMPC" else "eps_1 (no bound: Theorem 2)"
-        print(f", {label} = {gamma0:.6g}, ratio = {traj.cost / gamma0:.3g}", end="")
+        # gamma(t0) = 0 only at x0 = 0, where J = 0 too: there is no ratio to report
+        ratio = f"{traj.cost / gamma0:.3g}" if gamma0 > 0 else "n/a"
+        print(f", {label} = {gamma0:.6g}, ratio = {ratio}", end="")
     print(f"\n  max |C x + D u| between samples = {traj.max_constraint:.6f} (must be <= 1)")
     print(f"  ||x(t_final)|| = {np.linalg.norm(traj.x_final):.3e}; fallbacks = {traj.n_fallbacks}; "
           f"median controller time = {1e3 * np.median(traj.controller_times):.3f} ms")
     if args.plot:
         fig = plot.trajectory(traj, ex.problem, title=f"{kind} on {ex.name}")
-        fig.savefig(args.plot, dpi=120)
+        try:
+            fig.savefig(args.plot, dpi=120)
+        except OSError as exc:
+            raise UsageError(f"--plot {args.plot!r}: cannot write: {exc.strerror or exc}") from None
         print(f"wrote {args.plot}")
     if args.json:
-        Path(args.json).write_text(json.dumps({
+        _write_text(args.json, json.dumps({
             "example": ex.name, "controller": kind, "seed": traj.seed, "x0": np.asarray(x0).tolist(),
             "J": traj.cost, "gamma0": gamma0, "max_constraint": traj.max_constraint,
             "steps": len(traj.steps), "fallbacks": traj.n_fallbacks,
             "t_samples": traj.t_samples.tolist(), "x_samples": traj.x_samples.tolist(),
-            "u_samples": traj.u_samples.tolist()}, indent=2) + "\n")
+            "u_samples": traj.u_samples.tolist()}, indent=2) + "\n", "--json")
         print(f"wrote {args.json}")
     bad = traj.max_constraint > 1 + 1e-6 and kind in ("OnlineMPC", "OfflineMPC")
     bad = bad or (kind == "OnlineMPC" and gamma0 is not None and traj.cost > gamma0 * (1 + GAMMA_SLACK))
@@ -292,26 +450,30 @@ def _cmd_offline_build(args) -> int:
     from .mpc.offline import OfflineMPC
 
     ex = _load(args)
+    backend = _backend_name(args.backend, "--backend")
     states = ex.offline_states
-    if args.states:
+    if args.states is not None:
         try:
             states = np.loadtxt(args.states, delimiter=",", ndmin=2)
         except (OSError, ValueError) as exc:
             raise UsageError(f"--states {args.states!r}: {exc}") from None
+        if states.size == 0:
+            raise UsageError(f"--states {args.states!r} holds no states")
     if states is None:
         raise UsageError(f"example {ex.name!r} has no offline_states: give --states FILE")
-    tab = OfflineMPC.build(ex.problem, states, backend=args.backend)
-    path = tab.save(args.out)
+    tab = OfflineMPC.build(ex.problem, states, backend=backend)
+    try:
+        path = tab.save(args.out)
+    except OSError as exc:
+        raise UsageError(f"--out {args.out!r}: cannot write: {exc.strerror or exc}") from None
     print(f"built {tab.n_e} nested ellipsoids for {ex.name} with {args.backend}; eps_1 = {tab.eps[0]:.6g}; "
           f"saved {path}")
     return EXIT_OK
 
 
 def _cmd_offline_run(args) -> int:
-    from .mpc.offline import OfflineMPC
-
-    ex = _load(args) if (args.example or args.problem) else None
-    tab = OfflineMPC.load(args.table, problem=None if ex is None else ex.problem)
+    ex = _load(args) if (args.example is not None or args.problem is not None) else None
+    tab = _load_table(args.table, None if ex is None else ex.problem)
     if ex is None:
         from .examples import Example
         ex = Example(name=Path(args.table).stem, problem=tab.problem, x0=None,
@@ -333,7 +495,7 @@ def _add_run_options(p, *, controller: bool):
                    help="sampling intervals (default uniform in [delta_min, delta_max])")
     p.add_argument("--uncertainty", default="random", metavar="random|vertex:L|weights:A,...",
                    help="realisation of the vertex weights (default: a random vertex per interval)")
-    p.add_argument("--seed", type=int, default=0, help="seed of sampling and uncertainty (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of sampling and uncertainty (default 0)")
     p.add_argument("--t-final", type=float, default=3.0, help="simulated time (default 3 s)")
     p.add_argument("--plot", metavar="OUT.png", help="write a figure of the closed loop")
     p.add_argument("--json", metavar="OUT", help="write the run as JSON")
@@ -348,7 +510,7 @@ def _cmd_masi(args) -> int:
     if not args.stabilisability:
         x0 = _vector(args.state, ex.problem.n, "state")
         x0 = ex.x0 if x0 is None else x0
-    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    backends = _backend_names(args.backends, "--backends")
     res = max_sampling_interval(ex.problem, x0, lo=args.lo, hi=args.hi, rtol=args.rtol, backends=backends)
     what = "(13c), (13d) alone (stabilisability)" if x0 is None else \
         f"Theorem 1 at x0 = {np.array2string(np.asarray(x0), precision=4)}"
@@ -483,7 +645,7 @@ def _console_err():
 
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="sdmpc",
         description="Robust sampled-data MPC by LMIs (Raff, Sinz, Allgower): compare SDP backends, "
                     "simulate closed loops, build off-line tables.",
@@ -499,7 +661,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--state", metavar="X1,X2,...", help="the state (default: the example's x0)")
     p.add_argument("--backends", metavar="B1,B2,...",
                    help="backends to run (default: every known backend; unavailable ones are listed with the reason)")
-    p.add_argument("--repeat", type=int, default=3, metavar="N",
+    p.add_argument("--repeat", type=_positive_int, default=3, metavar="N",
                    help="solves per backend; times are median and min over them (default 3)")
     p.add_argument("--json", metavar="OUT", help="also write the results as JSON")
     p.add_argument("--option", action="append", metavar="BACKEND.NAME=VALUE",
@@ -511,11 +673,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also simulate each backend's controller under the same sampling and uncertainty")
     p.add_argument("--controllers", default="online", metavar="C1,C2",
                    help="with --closed-loop: online, offline, nominal (default online)")
-    p.add_argument("--seed", type=int, default=0, help="with --closed-loop: seed of sampling and uncertainty")
+    p.add_argument("--seed", type=_seed, default=0, help="with --closed-loop: seed of sampling and uncertainty")
     p.add_argument("--t-final", type=float, default=2.0, help="with --closed-loop: simulated time (default 2 s)")
     p.add_argument("--sampling", default=None, metavar="uniform:A,B|constant:D",
                    help="with --closed-loop: sampling intervals (default uniform in [delta_min, delta_max])")
-    p.set_defaults(func=_cmd_compare)
+    p.set_defaults(func=_cmd_compare, outputs=("json",))
 
     p = sub.add_parser("simulate", help="simulate one sampled-data closed loop",
                        description="Simulate the closed loop with a CasADi integrator; constraints are "
@@ -523,7 +685,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "constraint or the on-line MPC exceeded gamma(t0).")
     _add_source(p)
     _add_run_options(p, controller=True)
-    p.set_defaults(func=_cmd_simulate)
+    p.set_defaults(func=_cmd_simulate, outputs=("plot", "json"))
 
     p = sub.add_parser("offline", help="build or run an off-line look-up table (Algorithm 1)")
     osub = p.add_subparsers(dest="offline_command", metavar="build|run")
@@ -533,12 +695,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--states", metavar="FILE", help="CSV of off-line states, outermost first (default: the example's)")
     b.add_argument("--backend", default="clarabel", help="SDP backend (default clarabel)")
     b.add_argument("--out", default="table.npz", help="output file (default table.npz)")
-    b.set_defaults(func=_cmd_offline_build)
+    b.set_defaults(func=_cmd_offline_build, outputs=("out",))
     r = osub.add_parser("run", help="simulate the closed loop of a saved table")
     r.add_argument("--table", required=True, metavar="FILE", help="a table saved by `sdmpc offline build`")
     _add_source(r)
     _add_run_options(r, controller=False)
-    r.set_defaults(func=_cmd_offline_run)
+    r.set_defaults(func=_cmd_offline_run, outputs=("plot", "json"))
 
     p = sub.add_parser("masi", help="largest sampling interval for which Theorem 1 is certified feasible",
                        description="Certified bisection on delta_max: feasibility from a point whose every "
@@ -558,7 +720,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backends", default="clarabel,cvxopt", metavar="B1,B2",
                    help="backends tried in order at each point (default clarabel,cvxopt)")
     p.add_argument("--json", metavar="OUT", help="also write the result as JSON")
-    p.set_defaults(func=_cmd_masi)
+    p.set_defaults(func=_cmd_masi, outputs=("json",))
 
     p = sub.add_parser("campaign", help="Monte Carlo closed-loop campaign (in process or on Dask)",
                        description="Run N closed loops per controller and backend, each determined by "
@@ -590,19 +752,57 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _seed(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise ValueError(text)
+    return value
+
+
+_seed.__name__ = "non-negative integer"   # argparse names the type in its message
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise ValueError(text)
+    return value
+
+
+_positive_int.__name__ = "positive integer"
+
+
+def _exit_code(exc: Exception) -> int | None:
+    """The contract's exit code of an exception that ends a command, None for a bug."""
+    online = sys.modules.get(f"{__package__}.mpc.online")
+    if online is not None and isinstance(exc, (online.InfeasibleStartError, online.FirstSolveError)):
+        return EXIT_PROBLEM      # the problem is infeasible or uncertified where the run starts
+    if isinstance(exc, ValueError):
+        return EXIT_USAGE        # bad input: files, states, options
+    if isinstance(exc, RuntimeError):
+        return EXIT_PROBLEM      # OfflineBuildError, an integrator failure: the run failed
+    return None
+
+
 def main(argv=None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if getattr(args, "repeat", 1) is not None and getattr(args, "repeat", 1) < 1:
-        parser.error("--repeat must be >= 1")
+    command = " ".join(filter(None, (args.command, getattr(args, "offline_command", None))))
     try:
+        _check_outputs(args)
         return args.func(args)
-    except ValueError as exc:  # bad input (files, states, options): a clear message, exit 2
-        print(f"sdmpc {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
     except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
         sys.stderr.close()
         return EXIT_OK
+    except Exception as exc:
+        code = _exit_code(exc)
+        if code is None:
+            raise
+        label = "error" if code == EXIT_USAGE else "failed"
+        message = " ".join(str(exc).split()) or type(exc).__name__   # one line
+        print(f"sdmpc {command}: {label}: {message}", file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -15,10 +15,10 @@ import numpy as np
 
 from . import backends as _backends
 from .formulation import TOL_SCALED_VIOLATION, TOL_VIOLATION, formulate
-from .problem import Problem
+from .problem import Problem, as_positive, as_state
 
 __all__ = ["compare_backends", "BackendComparison", "ROW_FIELDS", "compare_closed_loop",
-           "CLOSED_LOOP_FIELDS"]
+           "CLOSED_LOOP_FIELDS", "CONTROLLERS"]
 
 #: columns of a comparison row (and of the JSON "backends" list)
 ROW_FIELDS = ("backend", "status", "eps", "rel_dev", "max_violation", "scaled_violation", "gap",
@@ -72,9 +72,17 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
     """
     if not isinstance(problem, Problem):
         raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
-    if not isinstance(repeat, int) or repeat < 1:
+    if not isinstance(repeat, int) or isinstance(repeat, bool) or repeat < 1:
         raise ValueError(f"repeat must be a positive integer, got {repeat!r}")
+    if isinstance(time_budget, bool) or not (isinstance(time_budget, (int, float)) and time_budget >= 0
+                                              and np.isfinite(time_budget)):
+        raise ValueError(f"time_budget must be a finite number of seconds >= 0, got {time_budget!r}")
+    # a bad state is the caller's error, not a row per backend
+    x = as_state(x, problem.n, "x")
     names = list(_backends.names()) if backends is None else list(backends)
+    stray = sorted(set(options or {}) - set(names))
+    if stray:
+        raise ValueError(f"options for {stray}, which are not among the backends compared {names}")
     options = {name: {**COMPARE_DEFAULTS.get(name, {}), **opts}
                for name, opts in {**{k: {} for k in COMPARE_DEFAULTS}, **dict(options or {})}.items()}
     t0 = time.perf_counter()
@@ -115,9 +123,12 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
     for r in rows:
         if best is not None and r["eps"] is not None:
             r["rel_dev"] = (r["eps"] - best) / abs(best)
-    return BackendComparison(x=np.asarray(x, dtype=float).ravel(), rows=rows, best_eps=best,
+    return BackendComparison(x=x, rows=rows, best_eps=best,
                              formulate_time=formulate_time, options=options)
 
+
+#: the controllers a closed-loop comparison runs
+CONTROLLERS = ("online", "offline", "nominal")
 
 #: columns of a closed-loop comparison row (JSON "closed_loop" list)
 CLOSED_LOOP_FIELDS = ("controller", "backend", "J", "gamma0", "ratio", "max_constraint", "steps",
@@ -141,17 +152,21 @@ def compare_closed_loop(example, backends, controllers=("online",), *, seed: int
     from .sim import RandomVertices, Simulator, UniformSampling
 
     p = example.problem
-    x0 = example.x0 if x0 is None else np.asarray(x0, dtype=float)
+    x0 = example.x0 if x0 is None else x0
     if x0 is None:
         raise ValueError(f"example {example.name!r} has no x0: give one")
-    sim = simulator or Simulator(p)
+    # bad arguments end the comparison here, before any loop, rather than filling every row
+    x0 = as_state(x0, p.n, "x0")
+    t_final = as_positive(t_final, "t_final", " of seconds")
     if sampling is None:
         sampling = UniformSampling(example.delta_min or 0.5 * p.delta_max, p.delta_max)
+    sampling.validate(p)
+    sim = simulator or Simulator(p)
     uncertainty = RandomVertices() if uncertainty is None else uncertainty
     pairs = []
     for c in controllers:
-        if c not in ("online", "offline", "nominal"):
-            raise ValueError(f"controllers must be among online, offline, nominal; got {c!r}")
+        if c not in CONTROLLERS:
+            raise ValueError(f"controllers must be among {', '.join(CONTROLLERS)}; got {c!r}")
         pairs += [(c, b) for b in backends] if c != "nominal" else [(c, "-")]
     rows = []
     for c, b in pairs:

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .examples import Example
-from .problem import Problem
+from .problem import Problem, as_real_array
 
 __all__ = ["load_example", "save_example", "example_to_dict", "example_from_dict", "FIELDS"]
 
@@ -46,15 +46,45 @@ def _inf(value):
 
 
 def _array(d: dict, key: str, where: str, ndim: int | None = None):
-    value = _inf(d[key])
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{where}: field {key!r} must be numeric (nested lists of numbers), got {d[key]!r}") from exc
+    return _as_array(d[key], key, ndim)
+
+
+def _as_array(value, name: str, ndim: int | None = None):
+    """``value`` as a float array named ``name`` ("A[2]", "x0"), checked for ``ndim`` axes."""
+    arr = as_real_array(_inf(value), name)
     if ndim is not None and arr.ndim != ndim:
         shapes = {1: "a list of numbers", 2: "a matrix (list of rows)", 3: "a list of matrices"}
-        raise ValueError(f"{where}: field {key!r} must be {shapes[ndim]}, got an array of shape {arr.shape}")
+        what = f"field {name!r}" if name.isidentifier() else name
+        raise ValueError(f"{what} must be {shapes[ndim]}, got an array of shape {arr.shape}")
     return arr
+
+
+def _is_matrix_list(value) -> bool:
+    """Whether ``value`` is nested three deep (a list of matrices) rather than a single matrix."""
+    return (isinstance(value, list) and bool(value) and isinstance(value[0], list)
+            and bool(value[0]) and isinstance(value[0][0], list))
+
+
+def _matrices(d: dict, key: str, matrix_allowed: bool):
+    """A list of matrices, each converted on its own (so that vertices of different sizes are
+    reported by Problem as the shape of the one that differs), or one matrix if allowed."""
+    value = d[key]
+    if _is_matrix_list(value):
+        return [_as_array(v, f"{key}[{i}]", 2) for i, v in enumerate(value)]
+    if matrix_allowed:
+        arr = _as_array(value, key)
+        if arr.ndim != 2:
+            raise ValueError(f"field {key!r} must be a matrix or a list of matrices, got an array of shape {arr.shape}")
+        return arr
+    arr = _as_array(value, key)
+    raise ValueError(f"field {key!r} must be a list of matrices, got an array of shape {arr.shape}")
+
+
+def _text(d: dict, key: str, default: str) -> str:
+    value = d.get(key, default)
+    if not isinstance(value, str):
+        raise ValueError(f"field {key!r} must be a string, got {value!r}"[:200])
+    return value
 
 
 def example_from_dict(d: dict, where: str = "problem") -> Example:
@@ -67,25 +97,21 @@ def example_from_dict(d: dict, where: str = "problem") -> Example:
     missing = [k for k in _REQUIRED if k not in d]
     if missing:
         raise ValueError(f"{where}: missing required field(s) {missing}")
-    A = _array(d, "A", where, 3)
-    B = _array(d, "B", where)
-    if B.ndim not in (2, 3):
-        raise ValueError(f"{where}: field 'B' must be a matrix or a list of matrices, got shape {B.shape}")
-    kw = dict(A=list(A), B=B if B.ndim == 2 else list(B), Q=_array(d, "Q", where, 2),
-              R=_array(d, "R", where, 2), delta_max=d["delta_max"])
-    for key in ("C", "D"):
-        if key in d:
-            kw[key] = _array(d, key, where, 2)
-    for key in ("u_max", "x_max"):
-        if key in d:
-            kw[key] = _array(d, key, where)
     try:
+        kw = dict(A=_matrices(d, "A", False), B=_matrices(d, "B", True), Q=_array(d, "Q", where, 2),
+                  R=_array(d, "R", where, 2), delta_max=d["delta_max"])
+        for key in ("C", "D"):
+            if key in d:
+                kw[key] = _array(d, key, where, 2)
+        for key in ("u_max", "x_max"):
+            if key in d:
+                kw[key] = _array(d, key, where)
         problem = Problem(**kw)
         return Example(
-            name=str(d.get("name", Path(where).stem)), problem=problem,
+            name=_text(d, "name", Path(where).stem), problem=problem,
             x0=_array(d, "x0", where, 1) if "x0" in d else None,
             offline_states=_array(d, "offline_states", where, 2) if "offline_states" in d else None,
-            delta_min=d.get("delta_min"), description=str(d.get("description", "")),
+            delta_min=d.get("delta_min"), description=_text(d, "description", ""),
         )
     except ValueError as exc:
         raise ValueError(f"{where}: {exc}") from None
@@ -108,19 +134,27 @@ def example_to_dict(example: Example) -> dict:
 
 def load_example(path) -> Example:
     """Read a problem file (``.json`` or ``.toml``) into an :class:`Example`."""
+    if isinstance(path, str) and not path.strip():
+        raise ValueError("problem file: the path is empty")
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"problem file {str(path)!r} is a directory, not a .json or .toml file")
     if not path.is_file():
         raise ValueError(f"problem file {str(path)!r} does not exist")
     suffix = path.suffix.lower()
+    if suffix not in (".json", ".toml"):
+        raise ValueError(f"problem file {str(path)!r}: expected a .json or .toml file, got {suffix or 'no suffix'!r}")
+    kind = suffix[1:].upper()
     try:
-        if suffix == ".json":
-            data = json.loads(path.read_text())
-        elif suffix == ".toml":
-            data = tomllib.loads(path.read_text())
-        else:
-            raise ValueError(f"problem file {str(path)!r}: expected a .json or .toml file, got {suffix or 'no suffix'!r}")
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"problem file {str(path)!r} is not valid {suffix[1:].upper()}: {exc}") from None
+        text = path.read_text()
+        data = json.loads(text) if suffix == ".json" else tomllib.loads(text)
+    except OSError as exc:
+        raise ValueError(f"problem file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+    except RecursionError:
+        raise ValueError(f"problem file {str(path)!r} is nested too deeply to be a problem file "
+                         f"(the {kind} parser ran out of recursion depth)") from None
+    except (ValueError, UnicodeDecodeError) as exc:  # JSONDecodeError, TOMLDecodeError, int digit limit
+        raise ValueError(f"problem file {str(path)!r} is not valid {kind}: {exc}") from None
     return example_from_dict(data, where=str(path))
 
 

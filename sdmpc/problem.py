@@ -6,12 +6,13 @@ formulation, the backends and the simulator may assume well-formed data.
 from __future__ import annotations
 
 import hashlib
+import numbers
 import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Problem", "MixedConstraintWarning", "as_state", "as_positive"]
+__all__ = ["Problem", "MixedConstraintWarning", "as_state", "as_positive", "as_real_array"]
 
 
 class MixedConstraintWarning(UserWarning):
@@ -23,11 +24,91 @@ class MixedConstraintWarning(UserWarning):
     """
 
 
-def _as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+def _not_a_real(value) -> tuple[tuple, str] | None:
+    """(index, description) of the first entry of ``value`` (nested lists/tuples/arrays) that is
+    not a real number, or None. Walked iteratively: the nesting depth of a file is not bounded."""
+    stack = [((), value)]
+    while stack:
+        index, v = stack.pop()
+        if isinstance(v, np.ndarray):
+            kind = v.dtype.kind
+            if kind in "iuf":
+                continue
+            if kind == "c":
+                bad = np.argwhere(v.imag != 0)
+                if bad.size:
+                    at = tuple(int(i) for i in bad[0])
+                    return index + at, f"a complex number ({v[at]!r})"
+                continue
+            if kind != "O":
+                what = {"b": "a boolean", "U": "a string", "S": "a byte string"}.get(kind, f"of dtype {v.dtype}")
+                first = tuple(0 for _ in range(v.ndim)) if v.size else ()
+                return index + first, f"{what} ({v.flat[0]!r})" if v.size else f"an empty array of dtype {v.dtype}"
+            v = v.tolist()
+        if isinstance(v, (list, tuple)):
+            stack.extend(((*index, i), x) for i, x in reversed(list(enumerate(v))))
+        elif isinstance(v, (bool, np.bool_)):
+            # numpy reads True as 1.0: a boolean where a number belongs is a typo, not a number
+            return index, f"a boolean ({v!r})"
+        elif isinstance(v, numbers.Real):
+            if isinstance(v, numbers.Integral) and abs(int(v)) > np.finfo(float).max:
+                return index, f"an integer too large for a float ({len(str(abs(int(v))))} digits)"
+        elif isinstance(v, numbers.Complex):
+            if v.imag != 0:
+                return index, f"a complex number ({v!r})"
+        elif isinstance(v, str):
+            return index, f"a string ({v!r})"
+        else:
+            return index, f"{'None' if v is None else 'a ' + type(v).__name__} ({v!r})"[:120]
+    return None
+
+
+def as_real_array(value, name: str) -> np.ndarray:
+    """``value`` (a number, nested lists of numbers, or an array) as a float array.
+
+    A ValueError naming ``name`` and the offending entry for anything numpy would silently
+    read as a number or drop: booleans (True -> 1.0), strings ("0.1" -> 0.1), complex numbers
+    with a non-zero imaginary part, None, and ragged nesting. NaN and inf pass (callers decide).
+    """
+    bad = _not_a_real(value)
+    if bad is not None:
+        index, what = bad
+        where = "".join(f"[{i}]" for i in index)
+        if not where:
+            raise ValueError(f"{name} must be a real number (or nested lists of them), got {what}")
+        raise ValueError(f"{name} must be numeric (real numbers, nested lists of them); "
+                         f"{name}{where} is {what}")
     try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real matrix, got {value!r}") from exc
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", np.exceptions.ComplexWarning)
+            arr = np.array(value, dtype=complex).real if _has_complex(value) else np.array(value, dtype=float)
+    except (ValueError, TypeError) as exc:
+        # the entries are numbers, so the nesting is ragged (or deeper than numpy's 64 axes)
+        raise ValueError(f"{name} must be a rectangular array (nested lists of equal lengths, at "
+                         f"most 64 deep): {exc}") from None
+    except OverflowError as exc:
+        raise ValueError(f"{name} has an entry too large for a float: {exc}") from None
+    return arr
+
+
+def _has_complex(value) -> bool:
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind == "c" or (value.dtype.kind == "O" and _has_complex(value.tolist()))
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, (list, tuple)):
+            stack.extend(v)
+        elif isinstance(v, np.ndarray):
+            if _has_complex(v):
+                return True
+        elif isinstance(v, numbers.Complex) and not isinstance(v, numbers.Real):
+            return True
+    return False
+
+
+def _as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+    arr = as_real_array(value, name)
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     if arr.ndim == 1:
@@ -46,7 +127,9 @@ def _as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = N
 
 
 def _as_spd(value, name: str, size: int) -> np.ndarray:
-    arr = np.array(value, dtype=float) if not np.isscalar(value) else np.array([[float(value)]])
+    arr = as_real_array(value, name)
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
     if arr.ndim == 1:
         raise ValueError(
             f"{name} must be a ({size}, {size}) symmetric positive definite matrix, got a 1-d "
@@ -64,7 +147,9 @@ def _as_spd(value, name: str, size: int) -> np.ndarray:
 
 
 def _as_bounds(value, name: str, size: int) -> np.ndarray:
-    arr = np.atleast_1d(np.array(value, dtype=float)).ravel()
+    arr = np.atleast_1d(as_real_array(value, name))
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be a scalar or a vector of length {size}, got an array of shape {arr.shape}")
     if arr.size == 1 and size > 1:
         arr = np.full(size, arr[0])
     if arr.size != size:
@@ -79,10 +164,16 @@ def _as_bounds(value, name: str, size: int) -> np.ndarray:
 def as_positive(value, name: str, unit: str = "") -> float:
     """``value`` as a finite number > 0, or a ValueError naming ``name`` (``unit``, e.g.
     " of seconds", completes the message). The one check for every positive scalar argument."""
+    bad = _not_a_real(value)
+    if bad is not None:
+        raise ValueError(f"{name} must be a positive number{unit}, got {bad[1]}")
     try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
+        arr = as_real_array(value, name)
+    except ValueError as exc:
         raise ValueError(f"{name} must be a positive number{unit}, got {value!r}") from exc
+    if arr.ndim != 0:
+        raise ValueError(f"{name} must be a positive number{unit}, got {value!r} (an array of shape {arr.shape})")
+    v = float(arr)
     if not (np.isfinite(v) and v > 0):
         raise ValueError(f"{name} must be a finite positive number{unit}, got {value!r}")
     return v
@@ -94,9 +185,9 @@ def as_state(value, n: int, name: str = "x") -> np.ndarray:
     The one check every entry point (solvers, controllers, simulator, files) applies to a state.
     """
     try:
-        x = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real vector of length {n}, got {value!r}") from exc
+        x = as_real_array(value, name)
+    except ValueError as exc:
+        raise ValueError(f"{name} must be a real vector of length {n}: {exc}") from None
     if x.shape not in ((n,), (n, 1), (1, n)):
         raise ValueError(f"{name} must be a vector of length {n}, got shape {x.shape}")
     x = x.ravel()
@@ -155,6 +246,8 @@ class Problem:
         n = A0.shape[0]
         if A0.shape != (n, n):
             raise ValueError(f"A[0] must be square, got shape {A0.shape}")
+        if n == 0:
+            raise ValueError("A[0] is a 0 x 0 matrix: a problem needs at least one state (n >= 1)")
         A_arr = tuple(_as_matrix(a, f"A[{i}]", (n, n)) for i, a in enumerate(A_list))
 
         B_in = self.B
@@ -176,6 +269,8 @@ class Problem:
             )
         B0 = _as_matrix(B_list[0], "B[0]", (n, None))
         m = B0.shape[1]
+        if m == 0:
+            raise ValueError(f"B[0] has shape {B0.shape}: a problem needs at least one input (m >= 1)")
         B_arr = tuple(_as_matrix(b, f"B[{i}]", (n, m)) for i, b in enumerate(B_list))
 
         Q = _as_spd(self.Q, "Q", n)

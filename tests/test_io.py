@@ -64,7 +64,7 @@ def _write(tmp_path, **over):
     (dict(Q=None), r"missing required field\(s\) \['Q'\]"),
     (dict(Qq=[[1]]), r"unknown field\(s\) \['Qq'\]"),
     (dict(A=[[1, 2], [3, 4]]), "field 'A' must be a list of matrices"),
-    (dict(A=[[[1, "x"], [3, 4]]]), "field 'A' must be numeric"),
+    (dict(A=[[[1, "x"], [3, 4]]]), r"A\[0\] must be numeric .*A\[0\]\[0\]\[1\] is a string \('x'\)"),
     (dict(x0=[1, 2, 3]), "x0 must be a vector of length 2"),
     (dict(offline_states=[1, 2]), "field 'offline_states' must be a matrix"),
     (dict(delta_max=-1), "delta_max must be a finite positive number"),

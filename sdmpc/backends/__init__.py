@@ -12,7 +12,7 @@ import importlib
 
 from .base import Backend, BackendUnavailable
 
-__all__ = ["Backend", "BackendUnavailable", "get", "available", "names", "reason"]
+__all__ = ["Backend", "BackendUnavailable", "get", "available", "names", "reason", "members"]
 
 # name -> (module, class). Each backend's solver code lives in its own module.
 _REGISTRY = {
@@ -36,13 +36,39 @@ def _load(name: str):
     return getattr(importlib.import_module(f"{__name__}.{mod}"), cls)
 
 
+def members(name: str) -> list:
+    """The backend names of ``name``: ``["clarabel"]``, or a chain's ``["clarabel", "cvxopt"]``.
+
+    A ValueError saying what is wrong for a name that is not a string, is empty, has an empty
+    chain member (``"+"``, ``"clarabel+"``) or names a backend sdmpc does not know (whether the
+    known ones can run here is :func:`reason`'s business).
+    """
+    if not isinstance(name, str):
+        raise ValueError(f"a backend name must be a string, got {name!r}")
+    if not name.strip():
+        raise ValueError(f"a backend name must not be empty; known: {names()}")
+    parts = [m.strip().lower() for m in name.split("+")]
+    if "" in parts:
+        raise ValueError(f"backend chain {name!r} has an empty member: a chain is names joined by '+', "
+                         f"e.g. 'clarabel+cvxopt'; known: {names()}")
+    unknown = [m for m in parts if m not in _REGISTRY]
+    if unknown:
+        if len(parts) == 1:
+            raise ValueError(f"unknown backend (known: {names()})")
+        raise ValueError("; ".join(f"{m}: unknown backend" for m in unknown) + f" (known: {names()})")
+    return parts
+
+
 def reason(name: str) -> str | None:
     """Why ``name`` cannot run here (None if it can)."""
-    if "+" in name:
-        why = [f"{m}: {reason(m)}" for m in name.split("+") if reason(m) is not None]
+    try:
+        parts = members(name)
+    except ValueError as exc:
+        return str(exc)
+    if len(parts) > 1:
+        why = [f"{m}: {reason(m)}" for m in parts if reason(m) is not None]
         return "; ".join(why) or None
-    if name not in _REGISTRY:
-        return f"unknown backend (known: {names()})"
+    name = parts[0]
     try:
         return _load(name).unavailable_reason()
     except Exception as exc:  # a backend module that fails to import is unavailable, not fatal
@@ -58,12 +84,12 @@ def get(name: str) -> type:
     """The backend class for ``name``; raises BackendUnavailable with the reason otherwise."""
     if not isinstance(name, str):
         raise BackendUnavailable(repr(name), "backend names are strings", available())
-    key = name.lower()
-    why = reason(key)
+    why = reason(name)
     if why is not None:
         raise BackendUnavailable(name, why, available())
-    if "+" in key:
+    parts = members(name)
+    if len(parts) > 1:
         from .chain import chain_class
 
-        return chain_class(key.split("+"))
-    return _load(key)
+        return chain_class(parts)
+    return _load(parts[0])

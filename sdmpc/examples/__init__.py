@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..problem import Problem, as_state
+from ..problem import Problem, as_positive, as_real_array, as_state
 
 __all__ = ["Example", "cstr", "spring_mass", "inverted_pendulum", "EXAMPLES", "get"]
 
@@ -32,13 +32,13 @@ class Example:
         if self.x0 is not None:
             object.__setattr__(self, "x0", as_state(self.x0, n, "x0"))
         if self.offline_states is not None:
-            X = np.asarray(self.offline_states, dtype=float)
+            X = as_real_array(self.offline_states, "offline_states")
             if X.ndim != 2 or X.shape[1] != n or not np.all(np.isfinite(X)):
                 raise ValueError(f"offline_states must be a finite array of shape (n_e, {n}), got shape {X.shape}")
             object.__setattr__(self, "offline_states", X)
         if self.delta_min is not None:
-            d = float(self.delta_min)
-            if not (0 < d <= self.problem.delta_max):
+            d = as_positive(self.delta_min, "delta_min")
+            if not d <= self.problem.delta_max:
                 raise ValueError(f"delta_min must lie in (0, delta_max={self.problem.delta_max}], got {d}")
             object.__setattr__(self, "delta_min", d)
 

@@ -67,7 +67,7 @@ from ..formulation import formulate
 from ..formulation.lmi import DEFAULT_MARGIN
 from ..problem import Problem
 
-__all__ = ["OfflineMPC", "OfflineBuildError", "OutsideTableError", "FORMAT_VERSION",
+__all__ = ["OfflineMPC", "OfflineBuildError", "OutsideTableError", "TableNotFoundError", "FORMAT_VERSION",
            "FORMAT_NAME", "MEMBERSHIP_TOL"]
 
 FORMAT_NAME = "sdmpc.offline-table"
@@ -97,6 +97,11 @@ class OfflineBuildError(RuntimeError):
     def __init__(self, message: str, index: int, state: np.ndarray, solution=None):
         super().__init__(message)
         self.index, self.state, self.solution = index, state, solution
+
+
+class TableNotFoundError(FileNotFoundError, ValueError):
+    """:meth:`OfflineMPC.load` of a path that is not there: a FileNotFoundError that names the
+    path and says what was expected, and a ValueError like every other bad-input error."""
 
 
 class OutsideTableError(ValueError):
@@ -541,17 +546,21 @@ class OfflineMPC:
         With ``problem`` given, the table must have been built for exactly that problem
         (same fingerprint) — otherwise ValueError naming what differs. Without it the problem
         is rebuilt from the file's data. A wrong format version, a file that is not a table,
-        or one whose checksum does not match (corrupted/edited) is a ValueError too.
+        or one whose checksum does not match (corrupted/edited) is a ValueError too; a missing
+        file is a :class:`TableNotFoundError` (a FileNotFoundError and a ValueError).
         ``backend``/``options`` set up the on-line fall-back when ``outside="online"``.
         """
         path = Path(path)
         if problem is not None and not isinstance(problem, Problem):
             raise ValueError(f"problem must be an sdmpc.Problem or None, got {type(problem).__name__}")
+        if not path.exists():
+            raise TableNotFoundError(f"off-line table {str(path)!r} does not exist (write one with "
+                                     f"OfflineMPC.save or `sdmpc offline build --out FILE`)")
+        if path.is_dir():
+            raise ValueError(f"off-line table {str(path)!r} is a directory, not a table file (.npz)")
         try:
             with np.load(path, allow_pickle=False) as z:
                 d = {k: z[k] for k in z.files}
-        except FileNotFoundError:
-            raise
         except (zipfile.BadZipFile, OSError, EOFError, ValueError, KeyError) as exc:
             raise ValueError(f"{path} is not a readable sdmpc off-line table (.npz): "
                              f"{type(exc).__name__}: {exc}") from exc
