@@ -12,6 +12,7 @@ import json
 import math
 import os
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -108,9 +109,12 @@ def _sampling(text: str | None, ex):
 def _t_final(value: float, sampling) -> float:
     """``--t-final``: finite, positive, and not more than :data:`MAX_STEPS` mean intervals."""
     from .sim import ConstantSampling, UniformSampling
+    from .sim.simulate import check_t_final
 
-    if not (math.isfinite(value) and value > 0):
-        raise UsageError(f"--t-final must be a finite positive number of seconds, got {value!r}")
+    try:
+        check_t_final(value)
+    except ValueError as exc:
+        raise UsageError(f"--t-final: {exc}") from None
     if isinstance(sampling, ConstantSampling):
         mean = sampling.delta
     elif isinstance(sampling, UniformSampling):
@@ -454,7 +458,9 @@ def _cmd_offline_build(args) -> int:
     states = ex.offline_states
     if args.states is not None:
         try:
-            states = np.loadtxt(args.states, delimiter=",", ndmin=2)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)   # "no data": refused below, in one line
+                states = np.loadtxt(args.states, delimiter=",", ndmin=2)
         except (OSError, ValueError) as exc:
             raise UsageError(f"--states {args.states!r}: {exc}") from None
         if states.size == 0:
@@ -777,17 +783,23 @@ def _exit_code(exc: Exception) -> int | None:
     online = sys.modules.get(f"{__package__}.mpc.online")
     if online is not None and isinstance(exc, (online.InfeasibleStartError, online.FirstSolveError)):
         return EXIT_PROBLEM      # the problem is infeasible or uncertified where the run starts
+    offline = sys.modules.get(f"{__package__}.mpc.offline")
+    if offline is not None and isinstance(exc, offline.OfflineBuildError):
+        return EXIT_PROBLEM      # a step of Algorithm 1 infeasible or uncertified
     if isinstance(exc, ValueError):
         return EXIT_USAGE        # bad input: files, states, options
-    if isinstance(exc, RuntimeError):
-        return EXIT_PROBLEM      # OfflineBuildError, an integrator failure: the run failed
-    return None
+    if type(exc) is RuntimeError:
+        return EXIT_PROBLEM      # e.g. the plant integrator failed: the run failed
+    return None                  # RecursionError, NotImplementedError, ...: a bug, with its traceback
 
 
 def main(argv=None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:   # --help (0) or a usage error (2, message printed): a code, in process too
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     command = " ".join(filter(None, (args.command, getattr(args, "offline_command", None))))
     try:
         _check_outputs(args)

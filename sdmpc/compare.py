@@ -14,8 +14,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import backends as _backends
+from .backends.base import check_state
 from .formulation import TOL_SCALED_VIOLATION, TOL_VIOLATION, formulate
-from .problem import Problem, as_positive, as_state
+from .problem import Problem, as_state
 
 __all__ = ["compare_backends", "BackendComparison", "ROW_FIELDS", "compare_closed_loop",
            "CLOSED_LOOP_FIELDS", "CONTROLLERS"]
@@ -64,11 +65,15 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
     backends : list of names, default every backend sdmpc knows (unavailable ones get a row
         with the reason).
     options : {backend name: {option: value}} passed to each backend's ``setup`` (on top of
-        :data:`COMPARE_DEFAULTS`).
+        :data:`COMPARE_DEFAULTS`). Options for a backend not compared, or that its ``setup``
+        refuses (ValueError, TypeError), are a ValueError, not a row.
     time_budget : seconds per backend: after the first solve, repeats stop once a backend has
         spent this long (the row's ``repeats`` says how many solves its times are over).
     progress : optional callable ``progress(name)`` called before each backend runs.
     form : an already built ConicForm of ``problem`` (else built here, once).
+
+    A state Theorem 1 cannot be solved at (wrong length, NaN, zero, a norm a float cannot
+    square) is a ValueError before any backend runs.
     """
     if not isinstance(problem, Problem):
         raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
@@ -78,9 +83,10 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
                                               and np.isfinite(time_budget)):
         raise ValueError(f"time_budget must be a finite number of seconds >= 0, got {time_budget!r}")
     # a bad state is the caller's error, not a row per backend
-    x = as_state(x, problem.n, "x")
+    x = check_state(x, problem.n)
     names = list(_backends.names()) if backends is None else list(backends)
-    stray = sorted(set(options or {}) - set(names))
+    given = dict(options or {})
+    stray = sorted(set(given) - set(names))
     if stray:
         raise ValueError(f"options for {stray}, which are not among the backends compared {names}")
     options = {name: {**COMPARE_DEFAULTS.get(name, {}), **opts}
@@ -98,6 +104,15 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
             continue
         try:
             solver = _backends.get(name).setup(form, **options.get(name, {}))
+        except (ValueError, TypeError) as exc:
+            if given.get(name):   # the caller's own options are refused: their error, not a row
+                raise ValueError(f"options {given[name]} for backend {name!r}: {exc}") from exc
+            rows.append(_row(name, status="error", reason=f"{type(exc).__name__}: {exc}"))
+            continue
+        except Exception as exc:
+            rows.append(_row(name, status="error", reason=f"{type(exc).__name__}: {exc}"))
+            continue
+        try:
             sols, spent = [], 0.0
             while len(sols) < repeat and (not sols or spent < time_budget):
                 sols.append(solver.solve(x))
@@ -150,6 +165,7 @@ def compare_closed_loop(example, backends, controllers=("online",), *, seed: int
     from .mpc.offline import OfflineMPC
     from .mpc.online import OnlineMPC
     from .sim import RandomVertices, Simulator, UniformSampling
+    from .sim.simulate import check_t_final
 
     p = example.problem
     x0 = example.x0 if x0 is None else x0
@@ -157,7 +173,7 @@ def compare_closed_loop(example, backends, controllers=("online",), *, seed: int
         raise ValueError(f"example {example.name!r} has no x0: give one")
     # bad arguments end the comparison here, before any loop, rather than filling every row
     x0 = as_state(x0, p.n, "x0")
-    t_final = as_positive(t_final, "t_final", " of seconds")
+    t_final = check_t_final(t_final)
     if sampling is None:
         sampling = UniformSampling(example.delta_min or 0.5 * p.delta_max, p.delta_max)
     sampling.validate(p)

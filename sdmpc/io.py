@@ -49,8 +49,24 @@ def _array(d: dict, key: str, where: str, ndim: int | None = None):
     return _as_array(d[key], key, ndim)
 
 
-def _as_array(value, name: str, ndim: int | None = None):
-    """``value`` as a float array named ``name`` ("A[2]", "x0"), checked for ``ndim`` axes."""
+def _depth(value) -> int:
+    """How many lists deep ``value`` is (iteratively: a file's nesting is not bounded)."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        v, depth = stack.pop()
+        if isinstance(v, list):
+            stack.extend((x, depth + 1) for x in v)
+            deepest = max(deepest, depth + 1)
+    return deepest
+
+
+def _as_array(value, name: str, ndim: int | None = None, max_depth: int | None = None):
+    """``value`` as a float array named ``name`` ("A[2]", "x0"), checked for ``ndim`` axes
+    (``ndim`` None: at most ``max_depth``, default 1, lists deep)."""
+    limit = ndim if ndim is not None else (max_depth or 1)
+    depth = _depth(value)
+    if depth > limit:
+        raise ValueError(f"{name} is nested {depth} lists deep, at most {limit} expected")
     arr = as_real_array(_inf(value), name)
     if ndim is not None and arr.ndim != ndim:
         shapes = {1: "a list of numbers", 2: "a matrix (list of rows)", 3: "a list of matrices"}
@@ -72,11 +88,11 @@ def _matrices(d: dict, key: str, matrix_allowed: bool):
     if _is_matrix_list(value):
         return [_as_array(v, f"{key}[{i}]", 2) for i, v in enumerate(value)]
     if matrix_allowed:
-        arr = _as_array(value, key)
+        arr = _as_array(value, key, max_depth=2)
         if arr.ndim != 2:
             raise ValueError(f"field {key!r} must be a matrix or a list of matrices, got an array of shape {arr.shape}")
         return arr
-    arr = _as_array(value, key)
+    arr = _as_array(value, key, max_depth=2)
     raise ValueError(f"field {key!r} must be a list of matrices, got an array of shape {arr.shape}")
 
 

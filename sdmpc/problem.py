@@ -38,12 +38,12 @@ def _not_a_real(value) -> tuple[tuple, str] | None:
                 bad = np.argwhere(v.imag != 0)
                 if bad.size:
                     at = tuple(int(i) for i in bad[0])
-                    return index + at, f"a complex number ({v[at]!r})"
+                    return index + at, f"a complex number ({v[at].item()!r})"
                 continue
             if kind != "O":
                 what = {"b": "a boolean", "U": "a string", "S": "a byte string"}.get(kind, f"of dtype {v.dtype}")
                 first = tuple(0 for _ in range(v.ndim)) if v.size else ()
-                return index + first, f"{what} ({v.flat[0]!r})" if v.size else f"an empty array of dtype {v.dtype}"
+                return index + first, f"{what} ({v.flat[0].item()!r})" if v.size else f"an empty array of dtype {v.dtype}"
             v = v.tolist()
         if isinstance(v, (list, tuple)):
             stack.extend(((*index, i), x) for i, x in reversed(list(enumerate(v))))
@@ -51,7 +51,9 @@ def _not_a_real(value) -> tuple[tuple, str] | None:
             # numpy reads True as 1.0: a boolean where a number belongs is a typo, not a number
             return index, f"a boolean ({v!r})"
         elif isinstance(v, numbers.Real):
-            if isinstance(v, numbers.Integral) and abs(int(v)) > np.finfo(float).max:
+            try:
+                float(v)
+            except OverflowError:
                 return index, f"an integer too large for a float ({len(str(abs(int(v))))} digits)"
         elif isinstance(v, numbers.Complex):
             if v.imag != 0:
@@ -139,7 +141,7 @@ def _as_spd(value, name: str, size: int) -> np.ndarray:
     scale = max(1.0, float(np.max(np.abs(arr))))
     if not np.allclose(arr, arr.T, rtol=0.0, atol=1e-12 * scale):
         raise ValueError(f"{name} must be symmetric; max |{name} - {name}^T| = {np.max(np.abs(arr - arr.T)):.3g}")
-    arr = 0.5 * (arr + arr.T)
+    arr = 0.5 * arr + 0.5 * arr.T         # halves first: the sum of two huge entries overflows
     lam_min = float(np.linalg.eigvalsh(arr)[0])
     if lam_min <= 0.0:
         raise ValueError(f"{name} must be positive definite; its smallest eigenvalue is {lam_min:.3g}")
@@ -158,6 +160,10 @@ def _as_bounds(value, name: str, size: int) -> np.ndarray:
         raise ValueError(f"{name} contains NaN")
     if np.any(arr <= 0):
         raise ValueError(f"{name} must be positive (inf for no bound); got {arr.tolist()}")
+    with np.errstate(divide="ignore", over="ignore"):
+        tiny = np.flatnonzero(~np.isfinite(1.0 / arr) & np.isfinite(arr))
+    if tiny.size:
+        raise ValueError(f"{name}[{tiny[0]}] = {arr[tiny[0]]:g} is too small: its row 1/{name} overflows a float")
     return arr
 
 

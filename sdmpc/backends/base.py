@@ -23,12 +23,32 @@ from ..formulation.conic import ConicForm
 from ..problem import as_state
 from ..solution import LMISolution, RawResult, make_solution
 
-__all__ = ["Backend", "BackendUnavailable", "DEFAULT_RELAX_ROWS_ABOVE"]
+__all__ = ["Backend", "BackendUnavailable", "DEFAULT_RELAX_ROWS_ABOVE", "check_state", "STATE_NORM_RANGE"]
 
 #: Above this value of the (13b) constant w = 1/||x||^2 the solver first tries the problem
 #: without the constraint rows and verifies them afterwards (exact when they are inactive;
 #: design.md, "Scale of the state"); a failed verification falls back to the full problem.
 DEFAULT_RELAX_ROWS_ABOVE = 1e4
+
+
+#: states whose norm lies outside this range are refused: the unknowns are normalised by
+#: s^2 = ||x||^2, which under- or overflows a float beyond about 1e-154 and 1e154
+STATE_NORM_RANGE = (1e-150, 1e150)
+
+
+def check_state(x, n: int) -> np.ndarray:
+    """``x`` as a state Theorem 1 can be solved at (length n, finite, non-zero, and of a norm
+    within :data:`STATE_NORM_RANGE`), or a ValueError saying why not."""
+    x = as_state(x, n)
+    if not np.any(x):
+        raise ValueError("x must be non-zero: at x = 0 the infimum eps = 0 is not attained "
+                         "(any stabilising gain will do, and u = K x = 0)")
+    lo, hi = STATE_NORM_RANGE
+    norm = float(np.linalg.norm(x / np.max(np.abs(x)))) * float(np.max(np.abs(x)))
+    if not lo <= norm <= hi:
+        raise ValueError(f"x = {x.tolist()} has norm {norm:.3g}, outside [{lo:g}, {hi:g}]: the LMIs are "
+                         "normalised by ||x||^2, which a float cannot hold there")
+    return x
 
 
 class BackendUnavailable(ValueError):
@@ -90,11 +110,7 @@ class Backend:
 
     # ------------------------------------------------------------ solving
     def _check_state(self, x) -> np.ndarray:
-        x = as_state(x, self.form.n)
-        if not np.any(x):
-            raise ValueError("x must be non-zero: at x = 0 the infimum eps = 0 is not attained "
-                             "(any stabilising gain will do, and u = K x = 0)")
-        return x
+        return check_state(x, self.form.n)
 
     def _run(self, data, form, h):
         key = id(data)

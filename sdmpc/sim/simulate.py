@@ -21,6 +21,18 @@ from .uncertainty import RandomVertices, Uncertainty, check_weights
 
 __all__ = ["Trajectory", "Simulator", "simulate"]
 
+#: the loop ends when less than this (relative to max(1, t_final)) of the horizon is left
+_END_TOL = 1e-12
+
+
+def check_t_final(t_final) -> float:
+    """``t_final`` as a finite number of seconds above the end tolerance, or a ValueError."""
+    t_final = as_positive(t_final, "t_final", " of seconds")
+    if t_final <= _END_TOL:
+        raise ValueError(f"t_final = {t_final:g} s is not above the simulator's end tolerance "
+                         f"{_END_TOL:g} s: there is no interval to simulate")
+    return t_final
+
 
 @dataclass(eq=False)
 class Trajectory:
@@ -132,7 +144,7 @@ class Simulator:
         if not callable(controller):
             raise ValueError(f"controller must be callable x -> u, got {type(controller).__name__}")
         x = as_state(x0, p.n, "x0").copy()
-        t_final = as_positive(t_final, "t_final")
+        t_final = check_t_final(t_final)
         if sampling is None:
             sampling = ConstantSampling(p.delta_max)
         if not isinstance(sampling, SamplingSchedule):
@@ -164,7 +176,7 @@ class Simulator:
         steps, t_s, x_s, u_s, d_s = [], [], [], [], []
         t, J = 0.0, 0.0
         k = 0
-        end_tol = 1e-12 * max(1.0, t_final)
+        end_tol = _END_TOL * max(1.0, t_final)
         while t_final - t > end_tol:
             try:
                 delta = float(next(deltas_iter))
