@@ -400,18 +400,26 @@ def _load_table(path: str, problem):
         raise UsageError(f"--table: {exc}") from None
 
 
-def _run_and_report(args, ex, ctrl) -> int:
-    from . import plot
-    from .mpc.base import GAMMA_SLACK, initial_bound
-    from .sim import simulate
-
+def _run_inputs(args, ex) -> dict:
+    """x0, sampling, t_final and uncertainty of a closed loop, checked before the controller
+    is built (building an off-line table already solves SDPs)."""
     x0 = _vector(args.x0, ex.problem.n, "x0")
     x0 = ex.x0 if x0 is None else x0
     if x0 is None:
         raise UsageError(f"example {ex.name!r} has no x0: give --x0")
     sampling = _sampling(args.sampling, ex)
-    traj = simulate(ex.problem, ctrl, x0, _t_final(args.t_final, sampling), sampling=sampling,
-                    uncertainty=_uncertainty(args.uncertainty), seed=args.seed)
+    return dict(x0=x0, sampling=sampling, t_final=_t_final(args.t_final, sampling),
+                uncertainty=_uncertainty(args.uncertainty))
+
+
+def _run_and_report(args, ex, ctrl, run: dict) -> int:
+    from . import plot
+    from .mpc.base import GAMMA_SLACK, initial_bound
+    from .sim import simulate
+
+    x0 = run["x0"]
+    traj = simulate(ex.problem, ctrl, x0, run["t_final"], sampling=run["sampling"],
+                    uncertainty=run["uncertainty"], seed=args.seed)
     kind = type(ctrl).__name__
     gamma0 = initial_bound(ctrl)
     print(f"{kind} on {ex.name} from x0 = {np.array2string(np.asarray(x0), precision=4)}, seed {traj.seed}, "
@@ -447,7 +455,8 @@ def _run_and_report(args, ex, ctrl) -> int:
 
 def _cmd_simulate(args) -> int:
     ex = _load(args)
-    return _run_and_report(args, ex, _controller(args, ex))
+    run = _run_inputs(args, ex)
+    return _run_and_report(args, ex, _controller(args, ex), run)
 
 
 def _cmd_offline_build(args) -> int:
@@ -486,7 +495,7 @@ def _cmd_offline_run(args) -> int:
                      offline_states=tab.states, delta_min=None)
     if args.x0 is None and ex.x0 is None:
         args.x0 = ",".join(str(v) for v in tab.states[0])
-    return _run_and_report(args, ex, tab)
+    return _run_and_report(args, ex, tab, _run_inputs(args, ex))
 
 
 def _add_run_options(p, *, controller: bool):

@@ -24,10 +24,11 @@ class MixedConstraintWarning(UserWarning):
     """
 
 
-def _not_a_real(value) -> tuple[tuple, str] | None:
-    """(index, description) of the first entry of ``value`` (nested lists/tuples/arrays) that is
-    not a real number, or None. Walked iteratively: the nesting depth of a file is not bounded."""
-    stack = [((), value)]
+def _scan(value) -> tuple[tuple | None, bool]:
+    """((index, description) of the first entry of ``value`` (nested lists/tuples/arrays) that
+    is not a real number, or None; whether there is a complex entry with a zero imaginary part).
+    Walked iteratively: the nesting depth of a file is not bounded."""
+    stack, has_complex = [((), value)], False
     while stack:
         index, v = stack.pop()
         if isinstance(v, np.ndarray):
@@ -38,31 +39,34 @@ def _not_a_real(value) -> tuple[tuple, str] | None:
                 bad = np.argwhere(v.imag != 0)
                 if bad.size:
                     at = tuple(int(i) for i in bad[0])
-                    return index + at, f"a complex number ({v[at].item()!r})"
+                    return (index + at, f"a complex number ({v[at].item()!r})"), True
+                has_complex = True
                 continue
             if kind != "O":
+                if not v.size:
+                    return (index, f"an empty array of dtype {v.dtype}"), has_complex
                 what = {"b": "a boolean", "U": "a string", "S": "a byte string"}.get(kind, f"of dtype {v.dtype}")
-                first = tuple(0 for _ in range(v.ndim)) if v.size else ()
-                return index + first, f"{what} ({v.flat[0].item()!r})" if v.size else f"an empty array of dtype {v.dtype}"
+                return (index + (0,) * v.ndim, f"{what} ({v.flat[0].item()!r})"), has_complex
             v = v.tolist()
         if isinstance(v, (list, tuple)):
             stack.extend(((*index, i), x) for i, x in reversed(list(enumerate(v))))
         elif isinstance(v, (bool, np.bool_)):
             # numpy reads True as 1.0: a boolean where a number belongs is a typo, not a number
-            return index, f"a boolean ({v!r})"
+            return (index, f"a boolean ({v!r})"), has_complex
         elif isinstance(v, numbers.Real):
             try:
                 float(v)
             except OverflowError:
-                return index, f"an integer too large for a float ({len(str(abs(int(v))))} digits)"
+                return (index, f"an integer too large for a float ({len(str(abs(int(v))))} digits)"), has_complex
         elif isinstance(v, numbers.Complex):
             if v.imag != 0:
-                return index, f"a complex number ({v!r})"
+                return (index, f"a complex number ({v!r})"), True
+            has_complex = True
         elif isinstance(v, str):
-            return index, f"a string ({v!r})"
+            return (index, f"a string ({v!r})"), has_complex
         else:
-            return index, f"{'None' if v is None else 'a ' + type(v).__name__} ({v!r})"[:120]
-    return None
+            return (index, f"{'None' if v is None else 'a ' + type(v).__name__} ({v!r})"[:120]), has_complex
+    return None, has_complex
 
 
 def as_real_array(value, name: str) -> np.ndarray:
@@ -72,7 +76,9 @@ def as_real_array(value, name: str) -> np.ndarray:
     read as a number or drop: booleans (True -> 1.0), strings ("0.1" -> 0.1), complex numbers
     with a non-zero imaginary part, None, and ragged nesting. NaN and inf pass (callers decide).
     """
-    bad = _not_a_real(value)
+    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
+        return value.astype(float)          # the hot path (a state per sampling instant)
+    bad, has_complex = _scan(value)
     if bad is not None:
         index, what = bad
         where = "".join(f"[{i}]" for i in index)
@@ -81,9 +87,7 @@ def as_real_array(value, name: str) -> np.ndarray:
         raise ValueError(f"{name} must be numeric (real numbers, nested lists of them); "
                          f"{name}{where} is {what}")
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", np.exceptions.ComplexWarning)
-            arr = np.array(value, dtype=complex).real if _has_complex(value) else np.array(value, dtype=float)
+        arr = np.array(value, dtype=complex).real if has_complex else np.array(value, dtype=float)
     except (ValueError, TypeError) as exc:
         # the entries are numbers, so the nesting is ragged (or deeper than numpy's 64 axes)
         raise ValueError(f"{name} must be a rectangular array (nested lists of equal lengths, at "
@@ -91,22 +95,6 @@ def as_real_array(value, name: str) -> np.ndarray:
     except OverflowError as exc:
         raise ValueError(f"{name} has an entry too large for a float: {exc}") from None
     return arr
-
-
-def _has_complex(value) -> bool:
-    if isinstance(value, np.ndarray):
-        return value.dtype.kind == "c" or (value.dtype.kind == "O" and _has_complex(value.tolist()))
-    stack = [value]
-    while stack:
-        v = stack.pop()
-        if isinstance(v, (list, tuple)):
-            stack.extend(v)
-        elif isinstance(v, np.ndarray):
-            if _has_complex(v):
-                return True
-        elif isinstance(v, numbers.Complex) and not isinstance(v, numbers.Real):
-            return True
-    return False
 
 
 def _as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
@@ -170,7 +158,7 @@ def _as_bounds(value, name: str, size: int) -> np.ndarray:
 def as_positive(value, name: str, unit: str = "") -> float:
     """``value`` as a finite number > 0, or a ValueError naming ``name`` (``unit``, e.g.
     " of seconds", completes the message). The one check for every positive scalar argument."""
-    bad = _not_a_real(value)
+    bad, _ = _scan(value)
     if bad is not None:
         raise ValueError(f"{name} must be a positive number{unit}, got {bad[1]}")
     try:

@@ -164,15 +164,21 @@ def test_exit_code_and_message(argv, code, fragment, folder, capsys):
         assert fragment in out, out
 
 
-def test_output_checked_before_computing(folder, capsys, monkeypatch):
-    # if the comparison ran before the --json check, this would raise instead of exiting 2
+def test_inputs_checked_before_computing(folder, capsys, monkeypatch):
+    # if a solve ran before the check, these would raise instead of exiting 2
     import sdmpc.compare
 
     def boom(*a, **k):
-        raise AssertionError("computed before checking the output path")
+        raise AssertionError("computed before checking the arguments")
 
     monkeypatch.setattr(sdmpc.compare, "compare_backends", boom)
+    monkeypatch.setattr(sdmpc.OfflineMPC, "build", boom)
     assert main(CMP + ["--json", f"{folder}/nodir/o.json"]) == 2
+    assert main(CMP + ["--closed-loop", "--sampling", "constant:0.5"]) == 2
+    assert main(["offline", "build", "--out", f"{folder}/nodir/t.npz"]) == 2
+    for bad in (["--t-final", "nan"], ["--sampling", "uniform:0.2,0.3"], ["--x0", "1,inf"], ["--uncertainty", "x"]):
+        assert main(["simulate", "--controller", "offline", *bad]) == 2, bad
+    assert "computed before" not in capsys.readouterr().err
 
 
 # (id, call, exception type, fragment): the same checks in the library API

@@ -148,7 +148,7 @@ def _mutate(d: dict, rng: np.random.Generator) -> str:
         d[key] = scale(d[key])
         return f"{key} *= {factor:g}"
     if kind == "nest":
-        depth = int(rng.choice([2, 10, 70, 500]))
+        depth = int(rng.choice([2, 10, 70, 300]))
         for _ in range(depth):
             d[key] = [d[key]]
         return f"{key} nested {depth} deeper"
@@ -172,7 +172,12 @@ def _mutate(d: dict, rng: np.random.Generator) -> str:
 
 def _problem_text(rng: np.random.Generator) -> tuple[str, list]:
     d = copy.deepcopy(BASE)
-    what = [_mutate(d, rng) for _ in range(int(rng.choice([1, 1, 1, 2, 3])))]
+    what = []
+    for _ in range(int(rng.choice([1, 1, 1, 2, 3]))):
+        try:
+            what.append(_mutate(d, rng))
+        except RecursionError:      # the generator's own limit on a field nested twice
+            what.append("(a mutation of a deeply nested field skipped)")
     text = json.dumps(d)
     corrupt = rng.random()
     if corrupt < 0.04:

@@ -40,15 +40,18 @@ def check_state(x, n: int) -> np.ndarray:
     """``x`` as a state Theorem 1 can be solved at (length n, finite, non-zero, and of a norm
     within :data:`STATE_NORM_RANGE`), or a ValueError saying why not."""
     x = as_state(x, n)
-    if not np.any(x):
+    lo, hi = STATE_NORM_RANGE
+    big = float(np.max(np.abs(x)))
+    if lo <= big and big * np.sqrt(n) <= hi:       # max |x_i| <= ||x|| <= sqrt(n) max |x_i|
+        return x
+    if big == 0:
         raise ValueError("x must be non-zero: at x = 0 the infimum eps = 0 is not attained "
                          "(any stabilising gain will do, and u = K x = 0)")
-    lo, hi = STATE_NORM_RANGE
-    norm = float(np.linalg.norm(x / np.max(np.abs(x)))) * float(np.max(np.abs(x)))
-    if not lo <= norm <= hi:
-        raise ValueError(f"x = {x.tolist()} has norm {norm:.3g}, outside [{lo:g}, {hi:g}]: the LMIs are "
-                         "normalised by ||x||^2, which a float cannot hold there")
-    return x
+    norm = big * float(np.linalg.norm(x / big))      # without over- or underflow
+    if lo <= norm <= hi:
+        return x
+    raise ValueError(f"x = {x.tolist()} has norm {norm:.3g}, outside [{lo:g}, {hi:g}]: the LMIs are "
+                     "normalised by ||x||^2, which a float cannot hold there")
 
 
 class BackendUnavailable(ValueError):
