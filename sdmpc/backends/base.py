@@ -42,7 +42,7 @@ def check_state(x, n: int) -> np.ndarray:
     x = as_state(x, n)
     lo, hi = STATE_NORM_RANGE
     big = float(np.max(np.abs(x)))
-    if lo <= big and big * np.sqrt(n) <= hi:       # max |x_i| <= ||x|| <= sqrt(n) max |x_i|
+    if lo <= big <= hi / np.sqrt(n):       # max |x_i| <= ||x|| <= sqrt(n) max |x_i|
         return x
     if big == 0:
         raise ValueError("x must be non-zero: at x = 0 the infimum eps = 0 is not attained "
