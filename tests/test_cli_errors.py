@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 
 import sdmpc
+import sdmpc.compare
+from sdmpc.backends.base import check_state
 from sdmpc.cli import main
 from sdmpc.io import example_to_dict
 
@@ -221,6 +223,10 @@ LIBRARY = [
      "t_final must be a finite positive number of seconds"),
     ("simulate(t_final=1e-300)", lambda: sdmpc.simulate(_problem(), lambda x: [0.0], [1.0, 0.0], 1e-300), ValueError,
      "end tolerance"),
+    ("solve at a state of norm 1e-300", lambda: sdmpc.solve_lmi(_problem(), [1e-300, 0.0]), ValueError,
+     "has norm 1e-300, outside [1e-150, 1e+150]"),
+    ("check_state near the float maximum", lambda: check_state([1.0, 1.7976931348623157e308], 2), ValueError,
+     "has norm 1.8e+308"),
 ]
 
 
@@ -229,6 +235,7 @@ def _problem(**over):
     return sdmpc.Problem(**{**kw, **over})
 
 
+@pytest.mark.filterwarnings("error")      # no overflow warning on the way to the message either
 @pytest.mark.parametrize("call, exc, fragment", [c[1:] for c in LIBRARY], ids=[c[0] for c in LIBRARY])
 def test_library_refuses_with_a_message(call, exc, fragment):
     with pytest.raises(exc) as err:
