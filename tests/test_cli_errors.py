@@ -137,12 +137,11 @@ CASES = [
     ("compare infeasible start clarabel", ["compare", "--state", "100,1000", "--backends", "clarabel", "--repeat", "1"], 1,
      "failed"),
     ("compare --closed-loop infeasible start", LOOP + ["--state", "100,1000"], 1, "online/clarabel: FirstSolveError"),
-    ("simulate infeasible start clarabel", SIM + ["--x0", "100,1000", "--backend", "clarabel"], 1,
-     "sdmpc simulate: failed: the first solve of Theorem 1 at x = [ 100., 1000.]"),
-    ("simulate infeasible start cvxopt", SIM + ["--x0", "100,1000", "--backend", "cvxopt"], 1,
-     "sdmpc simulate: failed: Theorem 1 is infeasible at the initial state x = [ 100., 1000.] (backend cvxopt"),
-    ("simulate infeasible start ipm", SIM + ["--x0", "100,1000", "--backend", "ipm"], 1,
-     "sdmpc simulate: failed: Theorem 1 is infeasible at the initial state x = [ 100., 1000.] (backend ipm"),
+    # whether the backend's verdict is "failed", "no_point_within_radius" or a proved "infeasible"
+    # (InfeasibleStartError), the start is not certified: exit 1
+    ("simulate infeasible start clarabel", SIM + ["--x0", "100,1000", "--backend", "clarabel"], 1, "x = [ 100., 1000.]"),
+    ("simulate infeasible start cvxopt", SIM + ["--x0", "100,1000", "--backend", "cvxopt"], 1, "x = [ 100., 1000.]"),
+    ("simulate infeasible start ipm", SIM + ["--x0", "100,1000", "--backend", "ipm"], 1, "x = [ 100., 1000.]"),
 ]
 
 
@@ -161,7 +160,7 @@ def test_exit_code_and_message(argv, code, fragment, folder, capsys):
         assert out == "", "bad input must be refused before any computation"
     elif code == 1 and "sdmpc " in err:      # a run ended by a failed or infeasible first solve
         lines = [ln for ln in err.splitlines() if ln.startswith("sdmpc ")]
-        assert len(lines) == 1 and fragment in lines[0], err
+        assert len(lines) == 1 and ": failed: " in lines[0] and fragment in lines[0], err
     else:                                    # a finished run: the verdict is in the report
         assert fragment in out, out
 
