@@ -20,7 +20,6 @@ from sdmpc.backends import sdpa_
 def candidates(scs_iters: int):
     avail = set(sdmpc.backends.available())
     out = [("clarabel", "clarabel", {}), ("cvxopt", "cvxopt", {}), ("sdpa", "sdpa", {}),
-           ("sdpa (no polish)", "sdpa", {"polish_dual": False}),
            ("sdpa (SDPA defaults)", "sdpa", {"preset": "sdpa"}),
            (f"scs ({scs_iters} it)", "scs", {"max_iters": scs_iters})]
     if sdpa_._gmp_in_process() or os.environ.get(sdpa_.GMP_SITE_ENV):

@@ -16,6 +16,7 @@ import numpy as np
 from . import backends as _backends
 from .backends.base import check_state
 from .formulation import TOL_SCALED_VIOLATION, TOL_VIOLATION, formulate
+from .formulation.dual_repair import dual_anchors
 from .problem import Problem, as_state
 
 __all__ = ["compare_backends", "BackendComparison", "ROW_FIELDS", "compare_closed_loop",
@@ -93,6 +94,11 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
                for name, opts in {**{k: {} for k in COMPARE_DEFAULTS}, **dict(options or {})}.items()}
     t0 = time.perf_counter()
     form = formulate(problem) if form is None else form
+    # the certificate's dual anchors, once per form: counted here, not in the set-up time of
+    # whichever backend happens to run first
+    for f in (form, form.relaxed):
+        if f is not None:
+            dual_anchors(f)
     formulate_time = time.perf_counter() - t0
     rows = []
     for name in names:
@@ -128,7 +134,10 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
             gap=sol.gap, setup_time=solver.setup_time, solve_time=statistics.median(times),
             solve_time_min=min(times), wall_time=statistics.median(s.wall_time for s in sols),
             iterations=sol.iterations, repeats=len(sols), solver_status=sol.solver_status,
-            reason="; ".join(sol.notes) or None,
+            # why it is not optimal (the failing part of the status rule and its value against
+            # its tolerance); for an optimal row the notes (e.g. "solver said ... but the
+            # certificate and the gap pass")
+            reason=sol.reason or "; ".join(sol.notes) or None,
         ))
     # the best certified eps: the smallest eps among certified-feasible points (each is a
     # valid upper bound on the optimum, so the smallest is the best)

@@ -40,7 +40,10 @@ class LMISolution:
 
     ``P = eps * M^-1`` (design.md erratum 1), ``K = L M^-1``, ``gamma = eps``; ``x^T P x <= eps``
     follows from (13a). ``max_violation`` is the numpy certificate (see
-    :mod:`sdmpc.formulation.certificate`), ``gap`` the recomputed relative duality gap.
+    :mod:`sdmpc.formulation.certificate`), ``gap`` the duality gap computed with the repaired
+    (exactly feasible) dual, relative to |eps~|. ``reason`` names, for every status but
+    "optimal" (then ""), the failing part of the status rule and its value against its
+    tolerance; ``notes`` (joined: ``message``) also carries remarks on optimal solutions.
     """
 
     status: str
@@ -89,7 +92,8 @@ class LMISolution:
 
     def summary(self) -> str:
         gap = "n/a" if self.gap is None else f"{self.gap:.1e}"
-        return (f"{self.backend}: {self.status} eps={self.eps:.8g} max_violation={self.max_violation:.2e} "
+        why = f" ({self.reason})" if self.reason else ""
+        return (f"{self.backend}: {self.status}{why} eps={self.eps:.8g} max_violation={self.max_violation:.2e} "
                 f"gap={gap} iterations={self.iterations} solve_time={self.solve_time * 1e3:.2f} ms")
 
 
@@ -112,6 +116,7 @@ def make_solution(form, raw: RawResult, h: np.ndarray, scale: float, x: np.ndarr
         sol.farkas = ev
         if ev.proved:
             sol.status = "infeasible"
+            sol.reason = ev.proof.message
             sol.notes.append(ev.proof.message)
         elif ev.verified:
             sol.status = "no_point_within_radius"
@@ -122,15 +127,16 @@ def make_solution(form, raw: RawResult, h: np.ndarray, scale: float, x: np.ndarr
                              f"radius {ev.radius:.3g}, not proved infeasible{why}")
         else:
             sol.status = "failed"
-            sol.reason = "infeasibility claimed but neither proved nor bounded"
+            sol.reason = f"infeasibility claimed but neither proved nor bounded: {ev.message}"
             sol.notes.append(f"solver reported infeasible ({raw.solver_status}) but its certificate "
                              f"did not verify: {ev.message}")
         return sol
     if raw.y is None:
-        sol.notes.append(f"solver returned no solution ({raw.solver_status})")
+        sol.reason = f"solver returned no solution ({raw.solver_status})"
+        sol.notes.append(sol.reason)
         return sol
     t0 = time.perf_counter()
-    cert = certify(form, raw.y, h, raw.Z)
+    cert = certify(form, raw.y, h, raw.Z, relaxed=sol.relaxed)
     sol.certificate_time = time.perf_counter() - t0
     sol.certificate = cert
     sol.max_violation = cert.max_violation
@@ -153,18 +159,14 @@ def make_solution(form, raw: RawResult, h: np.ndarray, scale: float, x: np.ndarr
         sol.status = "optimal"
         if raw.outcome != "solved":
             sol.notes.append(f"solver said '{raw.solver_status}' but the certificate and the gap pass")
-    elif cert.feasible and raw.outcome in ("solved", "inaccurate"):
+        return sol
+    why = "; ".join(cert.failures())
+    if raw.outcome in ("solved", "inaccurate"):
         sol.status = "inaccurate"
-        sol.notes.append("feasible, but optimality not certified: " + (
-            "no dual returned" if cert.gap is None else
-            f"gap {cert.gap:.2e}, dual residual {cert.dual_residual:.2e}, dual PSD violation "
-            f"{cert.dual_violation:.2e}"))
-    elif raw.outcome in ("solved", "inaccurate"):
-        sol.status = "inaccurate"
-        sol.notes.append(f"certificate fails: violation {cert.max_violation:.2e} in block "
-                         f"{cert.worst_block}, scaled violation {cert.scaled_violation:.2e} "
-                         f"(solver said '{raw.solver_status}')")
+        sol.reason = why
+        lead = ("feasible, but optimality not certified: " if cert.feasible else "certificate fails: ")
+        sol.notes.append(f"{lead}{why} (solver said '{raw.solver_status}')")
     else:
-        sol.notes.append(f"solver failed ({raw.solver_status}); certificate of its last iterate: "
-                         f"violation {cert.max_violation:.2e} in {cert.worst_block}")
+        sol.reason = f"solver failed ({raw.solver_status}); its last iterate: {why}"
+        sol.notes.append(sol.reason)
     return sol

@@ -17,7 +17,9 @@ def cstr_table(cstr):
 
 @pytest.fixture(scope="module")
 def pendulum_table(pendulum):
-    return OfflineMPC.build(pendulum.problem, pendulum.offline_states, backend="clarabel")
+    # cvxopt: Clarabel's duals on the pendulum's off-line states are not certified by the sound
+    # dual repair (gaps 1e-4..1e-2; its eps there is off by up to ~1e-5, tests/test_ipm.py)
+    return OfflineMPC.build(pendulum.problem, pendulum.offline_states, backend="cvxopt")
 
 
 # ------------------------------------------------------------------ Algorithm 1

@@ -129,7 +129,8 @@ def test_tiny_states_unstable_example(pendulum):
     """From |x0| = 1e-9 the whole unstable loop runs below 1e-8, where unnormalised solves fail
     (design.md): every step is solved and certified in the normalised coordinates."""
     p = pendulum.problem
-    ctrl = OnlineMPC(p)
+    # cvxopt: Clarabel's duals here are not certified by the sound dual repair (gaps ~1e-5)
+    ctrl = OnlineMPC(p, backend="cvxopt")
     tr = sdmpc.simulate(p, ctrl, 1e-9 * pendulum.x0, 1.0, UniformSampling(0.08, 0.1), RandomVertices(), seed=3,
                         dense_points=2)
     assert np.linalg.norm(tr.x, axis=1).max() < 1e-8

@@ -67,6 +67,13 @@ def test_far_state_is_reported_honestly(cstr_form):
             assert sol.farkas is not None and sol.farkas.proved
 
 
+#: Backends whose duals the sound repair certifies on the one-vertex LQR problems below. With
+#: Clarabel (0.11) the repaired gap is 1e-4..3e-4 (its dual residual ~1e-7 lies along directions
+#: that only the anchor can correct); its eps there is off by ~1e-6 relative, which the old
+#: (unsound) gap of 6e-8 certified as optimal (tests/test_certificate_dual.py)
+LQR_BACKENDS = ("cvxopt",)
+
+
 @pytest.mark.parametrize("delta", [0.1, 0.03, 0.01])
 def test_eps_bounds_sampled_data_lqr(pendulum, delta):
     """One vertex, no constraints: eps(delta) >= x0^T P_sd(delta) x0 (exact ZOH LQR cost)."""
@@ -74,14 +81,18 @@ def test_eps_bounds_sampled_data_lqr(pendulum, delta):
     A, B, x0 = p.A[1], p.B[1], pendulum.x0
     q = sdmpc.Problem(A=[A], B=B, Q=p.Q, R=p.R, delta_max=delta)
     j_sd = x0 @ sampled_data_lqr(A, B, p.Q, p.R, delta) @ x0
-    for name in core_backends():
+    for name in LQR_BACKENDS:
         sol = sdmpc.solve_lmi(q, x0, backend=name)
         assert sol.status == "optimal"
         assert sol.eps >= j_sd * (1 - 1e-7), (name, sol.eps, j_sd)
 
 
+@pytest.mark.skipif("sdpa" not in sdmpc.backends.available(), reason="sdpa not installed")
 def test_small_delta_limit_is_the_continuous_riccati_cost(cstr, pendulum):
-    """eps(delta) -> x0^T P_care x0 as delta -> 0: within 1 % at delta = 1e-3, and O(delta)."""
+    """eps(delta) -> x0^T P_care x0 as delta -> 0: within 1 % at delta = 1e-3, and O(delta).
+
+    Solved with SDPA: at delta <= 2e-3 only its duals (well inside the cone) are certified by
+    the sound dual repair (gaps 1e-7..3e-7; cvxopt 2e-7..1e-5, clarabel 7e-5..1e-2, 2026-12-15)."""
     for ex, vertex in ((cstr, 0), (pendulum, 3)):
         p = ex.problem
         A, B, x0 = p.A[vertex], p.B[vertex], ex.x0
@@ -89,8 +100,8 @@ def test_small_delta_limit_is_the_continuous_riccati_cost(cstr, pendulum):
         err = {}
         for delta in (1e-3, 2e-3):
             q = sdmpc.Problem(A=[A], B=B, Q=p.Q, R=p.R, delta_max=delta)
-            sol = sdmpc.solve_lmi(q, x0)
-            assert sol.status == "optimal"
+            sol = sdmpc.solve_lmi(q, x0, backend="sdpa")
+            assert sol.status == "optimal", sol.reason
             err[delta] = sol.eps / j_care - 1
         assert 0 < err[1e-3] < 0.01, (ex.name, err)
         assert 1.5 < err[2e-3] / err[1e-3] < 2.5, (ex.name, err)     # first-order rate

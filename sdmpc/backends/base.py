@@ -20,6 +20,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..formulation.conic import ConicForm
+from ..formulation.dual_repair import dual_anchors
 from ..problem import as_state
 from ..solution import LMISolution, RawResult, make_solution
 
@@ -101,6 +102,10 @@ class Backend:
         t0 = time.perf_counter()
         self._data = self._prepare(form, dict(options))
         self._data_relaxed = self._prepare(form.relaxed, dict(options)) if form.relaxed is not None else None
+        # the certificate's dual anchors, once per form (cached on it), so no solve pays for it
+        for f in (form, form.relaxed):
+            if f is not None and f.problem is not None:
+                dual_anchors(f)
         self.setup_time = time.perf_counter() - t0
         self._last = {}      # per data id: last (y, Z) for warm starts
 

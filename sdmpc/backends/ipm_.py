@@ -28,8 +28,8 @@ RawResult. The method:
   exact step lengths: a Cholesky test of ``I + a lam^-1/2 dX lam^-1/2`` per block, and for the
   blocks that fail it the smallest eigenvalue (tridiagonalisation + Sturm bisection);
 * the primal step taken from the linearised equation ``dS = G dy + h dtau + r`` itself (the
-  primal residual then falls exactly as the Newton step intends), and at the end a
-  least-norm **dual polish** onto ``G^T Z = c`` (the dual residual is the last to converge);
+  primal residual then falls exactly as the Newton step intends); the dual residual is the
+  last to converge and is removed by the certificate's dual repair, as for every backend;
 * a **warm start** (``warm_start=True``) from a well-centred iterate of the previous solve
   (the first one with relative gap and primal residual below ``warm_gap``), not from its
   optimum on the boundary of the cone: S = h + G y and Z are moved to the interior
@@ -69,7 +69,7 @@ DEFAULTS = {
     "max_iter": 60,          # iteration cap (cold CSTR solves need ~30)
     "tol_feas": 1e-11,       # primal residual ||S - h - G y||_inf, relative (tight: OfflineMPC's
                              # x^T M^-1 x <= 1 + 1e-6 check amplifies it by ||M^-1 x||^2 ~ 1e4)
-    "tol_dual": 1e-5,        # dual residual ||G^T Z - c||_inf, relative, before the dual polish
+    "tol_dual": 1e-5,        # dual residual ||G^T Z - c||_inf, relative (the certificate repairs it)
     "tol_gap": 1e-8,         # relative duality gap |c^T y + <h, Z>|
     "tol_compl": 1e-7,       # relative complementarity <S, Z>
     "tol_infeas": 1e-8,      # ||G^T Z||_inf / -<h, Z> for a Farkas certificate (check_farkas
@@ -107,11 +107,10 @@ class _Data:
     fv: np.ndarray
     c: np.ndarray
     nu: int                  # barrier parameter of the cone: sum of block sizes
-    G: np.ndarray            # dense G, internal row order (N, n): the dual polish (Python)
     Gs: tuple                # G as CSR (indptr, indices, values): G y in the kernel (1004
                              # nonzeros on the CSTR against 16 000 dense entries to stream)
     GTs: tuple               # G^T as CSR: G^T Z in the kernel
-    G_pinv: np.ndarray       # (n, N) pseudo-inverse of G: cold primal start and dual polish
+    G_pinv: np.ndarray       # (n, N) pseudo-inverse of G: cold primal start
     fpar: np.ndarray         # the float options in _FLOAT_OPTIONS order
     ipar: np.ndarray         # max_iter, stall
     opts: dict
@@ -182,7 +181,7 @@ class IpmBackend(Backend):
         as_f = lambda v: np.ascontiguousarray(v, dtype=float)      # noqa: E731
         return _Data(blk=as_i(blk).reshape(-1, 4), perm=as_i(perm),
                      fptr=as_i(fptr), fa=as_i(fa), fc=as_i(fc), fv=as_f(fv),
-                     c=as_f(form.c), nu=loff, G=Gd, Gs=_csr(Gd), GTs=_csr(Gd.T),
+                     c=as_f(form.c), nu=loff, Gs=_csr(Gd), GTs=_csr(Gd.T),
                      G_pinv=np.ascontiguousarray(np.linalg.pinv(Gd)),
                      fpar=as_f([opts[k] for k in _FLOAT_OPTIONS]),
                      ipar=as_i([opts["max_iter"], opts["stall"]]), opts=opts,
@@ -252,14 +251,7 @@ def _solve_hsd(data, h, warm):
     if code == _DINF:
         return RawResult(y=None, Z=None, outcome="failed", solver_status=status, iterations=it, info=info)
     outcome = "solved" if code == _OPTIMAL else "inaccurate"
-    Zb = Zb / taub
-    # dual polish: the least-norm correction onto G^T Z = c. The method leaves a dual residual
-    # ~1e3 times its primal one (the embedding reduces both at one rate from a start where the
-    # dual one is larger); the correction is of that size, far below Z's scale (~1e5 on the
-    # CSTR), so Z stays PSD to rounding, the gap moves by <h, dZ> only, and the certificate
-    # (which recomputes everything) judges the result
-    Zb = Zb - data.G_pinv.T @ (data.G.T @ Zb - data.c)
-    Zs[data.perm] = Zb
+    Zs[data.perm] = Zb / taub
     if has_warm:
         Zws = np.empty(N)
         Zws[data.perm] = Zw
@@ -895,8 +887,8 @@ def _start(blk, nu, Gs, hi, Gpinv, y0, Z0, mode, dual_start, warm_floor, warm_fl
 
     Cold (mode 0): the least-squares primal point y0 = argmin ||h + G y|| shifted into the cone
     (as CVXOPT's conelp) and Z0 = dual_start * I. The embedding reduces all residuals at one
-    rate, so the dual one converges last; the dual polish at the end takes care of it, and the
-    value of dual_start only trades iterations (see DEFAULTS).
+    rate, so the dual one converges last (the certificate's dual repair removes what is left),
+    and the value of dual_start only trades iterations (see DEFAULTS).
     Warm (mode 1, 2): y0 and Z0 (mode 2: Z0 = dual_start * I), eigenvalues floored.
     """
     nb = blk.shape[0]

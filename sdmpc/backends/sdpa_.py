@@ -11,18 +11,9 @@ Parameters (design.md, "numerics"): with SDPA's defaults the CSTR at x0 is repor
 (both infeasible) at eps = 383 — wrong. The preset ``"tuned"`` (the default here,
 lambdaStar = 1e5, epsilonStar = epsilonDash = 1e-9) reaches eps = 2079.3077 with a primal
 violation of 0 and a gap of 1.4e-7, but SDPA stops at phase "dFEAS" (a Cholesky breakdown)
-with a dual residual ||G^T Z - c|| of ~1e-5, above the certificate's 1e-6; we found no
-double-precision setting that is certified optimal across the reference problems.
-
-Dual polishing (``polish_dual=True``, the default): the returned Z is projected onto the
-affine set ``G^T Z = c`` by least squares, ``Z <- Z - G (G^T G)^-1 (G^T Z - c)`` (``G^T G`` is
-factored once per form). This adds no trust: the certificate still checks the projected Z
-for PSD-ness and recomputes the gap, and any Z >= 0 with ``G^T Z = c`` gives the lower bound
-``-<h, Z>`` on eps by weak duality. On the CSTR at x0 the residual falls from 9.6e-6 to 2e-10
-with no PSD violation and the gap stays 1.4e-7, so the result is certified optimal; where
-SDPA stopped with a gap above 1e-6 (e.g. the CSTR at [0.05, 1], gap 3.5e-6) it stays
-"inaccurate". Infeasibility certificates are never polished. ``info["dual_residual_raw"]``
-keeps SDPA's own residual.
+with a dual residual ||G^T Z - c|| of ~1e-5; we found no double-precision setting that is
+certified optimal across the reference problems. The residual is removed by the
+certificate's dual repair (as for every backend; :mod:`sdmpc.formulation.dual_repair`).
 
 Multiple precision (``precision="multi"``): the same SDPAP front end built on GMP
 (PyPI ``sdpa-multiprecision``) reaches phase "pdOPT" on the CSTR with violation ~1e-16 and
@@ -224,8 +215,7 @@ def _gmp_in_process() -> bool:
 
 class SdpaBackend(Backend):
     """SDPA. Options: ``preset`` ("tuned" | "sdpa"), ``precision`` ("double" | "multi"),
-    ``gmp_site`` (directory of sdpa-multiprecision), ``polish_dual`` (bool, default True;
-    see the module docstring), and SDPA's own parameters
+    ``gmp_site`` (directory of sdpa-multiprecision), and SDPA's own parameters
     (``lambdaStar``, ``epsilonStar``, ``maxIteration``, ...; see :data:`PARAMETERS`)."""
 
     name = "sdpa"
@@ -235,9 +225,6 @@ class SdpaBackend(Backend):
         preset = options.pop("preset", "tuned")
         precision = options.pop("precision", "double")
         site = options.pop("gmp_site", None) or os.environ.get(GMP_SITE_ENV)
-        polish = options.pop("polish_dual", True)
-        if not isinstance(polish, bool):
-            raise ValueError(f"polish_dual must be True or False, got {polish!r}")
         if precision not in ("double", "multi"):
             raise ValueError(f"precision must be 'double' or 'multi', got {precision!r}")
         if preset not in PRESETS:
@@ -258,16 +245,7 @@ class SdpaBackend(Backend):
         c = sp.csc_matrix(form.c.reshape(-1, 1))
         sizes = [b.size for b in form.blocks]
         data = {"A": A, "c": c, "f": form.n_vars, "sizes": sizes, "opts": opts,
-                "precision": precision, "worker": None, "G": A, "c_vec": form.c.copy(), "polish": None}
-        if polish:
-            import scipy.linalg as sla
-            # G has full column rank for Theorem 1's forms; a rank-deficient G (e.g. a form in
-            # which eps appears nowhere) cannot be polished and is left alone
-            GtG = (A.T @ A).toarray()
-            try:
-                data["polish"] = sla.cho_factor(GtG)
-            except np.linalg.LinAlgError:
-                data["polish"] = None
+                "precision": precision, "worker": None}
         if precision == "multi" and not _gmp_in_process():
             if not site:
                 from . import available
@@ -305,13 +283,6 @@ class SdpaBackend(Backend):
         ok = np.all(np.isfinite(y))
         info = {"precision": data["precision"], "sdpa_time": t_sdpa}
         Z = Z if np.all(np.isfinite(Z)) else None
-        if Z is not None and outcome in ("solved", "inaccurate") and data["polish"] is not None:
-            import scipy.linalg as sla
-            G = data["G"]
-            r = G.T @ Z - data["c_vec"]
-            info["dual_residual_raw"] = float(np.max(np.abs(r)))
-            Z = Z - G @ sla.cho_solve(data["polish"], r)
-            info["dual_polished"] = True
         elapsed = time.perf_counter() - t0
         return RawResult(y=y if ok and outcome in ("solved", "inaccurate") else None,
                          Z=Z, outcome=outcome, solver_status=phase, iterations=iters,

@@ -1,10 +1,10 @@
 """Symbolic LMIs (CasADi), their conic export and the numpy certificate."""
-from .certificate import FARKAS_RADIUS, TOL_DUAL, TOL_GAP, TOL_SCALED_VIOLATION, TOL_VIOLATION, Certificate, certify, check_farkas
+from .certificate import DUAL_ROUNDING, FARKAS_RADIUS, TOL_GAP, TOL_SCALED_VIOLATION, TOL_VIOLATION, Certificate, certify, check_farkas
 from .conic import Block, ConicForm, formulate, svec_inverse, svec_operator
 from .lmi import DEFAULT_MARGIN, build_lmis
 
 __all__ = [
     "Block", "ConicForm", "formulate", "svec_operator", "svec_inverse", "build_lmis",
     "DEFAULT_MARGIN", "Certificate", "certify", "check_farkas",
-    "TOL_VIOLATION", "TOL_SCALED_VIOLATION", "TOL_GAP", "TOL_DUAL", "FARKAS_RADIUS",
+    "TOL_VIOLATION", "TOL_SCALED_VIOLATION", "TOL_GAP", "DUAL_ROUNDING", "FARKAS_RADIUS",
 ]

@@ -1,6 +1,6 @@
 """Backend-independent certificates, recomputed in numpy from what a solver returned.
 
-All tolerances of the status rule live here, in one place.
+All tolerances of the status rule live here, in one place (README, "Status and certificate").
 
 Feasibility (the primal certificate). For every PSD block S_b (the paper's block F_b <= 0
 negated, margin included) the violation is ``max(0, -lambda_min(S_b)) / max(1, ||S_b||_2)``
@@ -15,8 +15,11 @@ unchanged), ``scaled_violation``. Certified solutions reach <= 2e-8; lowering ep
 gives 2e-5. Both must pass for "feasible".
 
 Optimality (the dual certificate). For the dual ``max -<h, Z>  s.t.  G^T vec(Z) = c, Z >= 0``
-the duality gap ``c^T y + <h, Z>`` is recomputed from the solver's dual blocks, relative to
-``max(1, |c^T y|)``, together with the dual residual and the dual PSD violation.
+the solver's Z is first repaired into an exactly dual-feasible point (G^T Z = c and Z >= 0 to
+:data:`~sdmpc.formulation.dual_repair.DUAL_ROUNDING`; :mod:`sdmpc.formulation.dual_repair`),
+so that ``-<h, Z>`` is a valid lower bound on the normalised optimum eps~ (weak duality); the
+duality gap ``c^T y + <h, Z>`` is computed with the repaired Z, relative to ``|c^T y| = |eps~|``
+(eps~ > 0 for every state x != 0): the gap bounds the relative distance of eps~ from the optimum.
 
 Infeasibility (a Farkas certificate). A Z >= 0 with ``G^T vec(Z) = 0`` and ``<h, Z> < 0`` proves
 that no y gives S(y) >= 0. In floating point: the solver's Z is projected onto the PSD cone and
@@ -32,8 +35,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .dual_repair import DUAL_ROUNDING, anchors_for, dual_anchors, repair_dual
+
 __all__ = [
-    "TOL_VIOLATION", "TOL_SCALED_VIOLATION", "TOL_GAP", "TOL_DUAL", "FARKAS_RADIUS",
+    "TOL_VIOLATION", "TOL_SCALED_VIOLATION", "TOL_GAP", "DUAL_ROUNDING", "FARKAS_RADIUS",
     "Certificate", "certify", "check_farkas", "FarkasEvidence",
 ]
 
@@ -41,10 +46,8 @@ __all__ = [
 TOL_VIOLATION = 1e-7
 #: largest violation of the Jacobi-scaled blocks accepted as "feasible"
 TOL_SCALED_VIOLATION = 1e-6
-#: largest relative duality gap accepted as "optimal"
+#: largest duality gap (with the repaired dual), relative to |eps~|, accepted as "optimal"
 TOL_GAP = 1e-6
-#: largest relative dual residual / dual PSD violation accepted for the gap to count
-TOL_DUAL = 1e-6
 #: smallest radius (in the normalised unknowns) of the ball a Farkas certificate must exclude
 FARKAS_RADIUS = 1e6
 
@@ -55,19 +58,50 @@ class Certificate:
     worst_block: str
     block_violations: dict
     strict_slack: float          # min over strict blocks of lambda_min(S) + margin (> 0: strict LMIs hold)
-    gap: float | None            # relative duality gap (None without a dual)
-    dual_residual: float | None
-    dual_violation: float | None
+    gap: float | None            # duality gap with the repaired dual, relative to |eps~| (None: no dual)
+    dual_residual: float | None  # the solver's own dual: max |G^T Z - c| / max(1, max |c|)
+    dual_violation: float | None # the solver's own dual: worst relative negative eigenvalue
     scaled_violation: float = np.inf   # worst violation of the Jacobi-scaled blocks
+    gap_raw: float | None = None       # the gap with the solver's dual as returned (not a bound)
+    repair_weight: float | None = None       # weight of the anchor in the repaired dual
+    repaired_residual: float | None = None   # repaired dual: |G^T Z - c| relative to rounding scale
+    repaired_min_eig: float | None = None    # repaired dual: min_b lambda_min(Z_b) / max |lambda(Z_b)|
+    dual_note: str = ""                      # why no gap could be computed, if so
+    repaired_Z: np.ndarray | None = None     # the repaired dual (stacked full blocks of the form)
 
     @property
     def feasible(self) -> bool:
         return self.max_violation <= TOL_VIOLATION and self.scaled_violation <= TOL_SCALED_VIOLATION
 
     @property
+    def dual_exact(self) -> bool:
+        """The repaired dual satisfies G^T Z = c and Z >= 0 within DUAL_ROUNDING."""
+        return (self.repaired_residual is not None and self.repaired_residual <= DUAL_ROUNDING
+                and -self.repaired_min_eig <= DUAL_ROUNDING)
+
+    @property
     def gap_ok(self) -> bool:
-        return (self.gap is not None and self.gap <= TOL_GAP and self.dual_residual <= TOL_DUAL
-                and self.dual_violation <= TOL_DUAL)
+        return self.gap is not None and self.dual_exact and self.gap <= TOL_GAP
+
+    def failures(self) -> list:
+        """Every failing part of the status rule, with its value against its tolerance."""
+        out = []
+        if self.max_violation > TOL_VIOLATION:
+            out.append(f"primal violation {self.max_violation:.2e} > {TOL_VIOLATION:g} in block {self.worst_block}")
+        if self.scaled_violation > TOL_SCALED_VIOLATION:
+            out.append(f"scaled violation {self.scaled_violation:.2e} > {TOL_SCALED_VIOLATION:g}")
+        if self.gap is None:
+            out.append(self.dual_note or "no dual returned (optimality not checked)")
+            return out
+        if self.repaired_residual > DUAL_ROUNDING:
+            out.append(f"repaired dual residual {self.repaired_residual:.2e} > {DUAL_ROUNDING:g}")
+        if -self.repaired_min_eig > DUAL_ROUNDING:
+            out.append(f"repaired dual PSD violation {-self.repaired_min_eig:.2e} > {DUAL_ROUNDING:g}")
+        if self.gap > TOL_GAP:
+            out.append(f"gap {self.gap:.2e} > {TOL_GAP:g} (relative to |eps~|, with the repaired dual: anchor "
+                       f"weight {self.repair_weight:.1e}; solver's dual residual {self.dual_residual:.1e}, "
+                       f"gap before repair {self.gap_raw:.1e})")
+        return out
 
 
 @dataclass
@@ -94,21 +128,6 @@ class FarkasEvidence:
         return self.proof is not None and bool(self.proof.proved)
 
 
-def _group_eigs(mats):
-    """Eigenvalues (ascending) of a stack of square matrices, symmetrised first."""
-    return np.linalg.eigvalsh(0.5 * (mats + mats.transpose(0, 2, 1)))
-
-
-def _block_eigs(form, stacked):
-    """Eigenvalues of every block, as {block index: eigenvalue array}, vectorised per size."""
-    out = {}
-    for k, idx, pos in form.size_groups():
-        lam = _group_eigs(stacked[pos].reshape(len(idx), k, k))
-        for i, l in zip(idx, lam):
-            out[int(i)] = l
-    return out
-
-
 def _jacobi_scaled(mats):
     """D^-1/2 S D^-1/2 with D = |diag S| floored (a congruence: PSD-ness is unchanged)."""
     d = np.abs(np.diagonal(mats, axis1=1, axis2=2))
@@ -122,67 +141,41 @@ def _relative_violation(lam):
     return np.maximum(0.0, -lam[:, 0]) / np.maximum(1.0, np.maximum(-lam[:, 0], lam[:, -1]))
 
 
-def _all_violations(form, S, Z=None):
-    """Everything the certificate needs from the eigenvalues, one batched eigvalsh per size.
+def _primal_violations(form, S):
+    """Everything the primal certificate needs from the eigenvalues, one batched eigvalsh per size.
 
-    Per block size the primal blocks S_b, their Jacobi-scaled versions and (with a dual) the
-    dual blocks Z_b are stacked into one array and passed to a single ``eigvalsh`` call: the
-    on-line hot path then makes one LAPACK batch per size (3 for the CSTR) instead of one per
-    measure, and no per-block Python work beyond naming the results.
-    Returns (primal violation per block, lambda_min per block, worst scaled violation,
-    dual violation per block or None), block arrays in the order of ``form.blocks``.
+    Per block size the primal blocks S_b and their Jacobi-scaled versions are stacked into one
+    array and passed to a single ``eigvalsh`` call (3 LAPACK batches for the CSTR).
+    Returns (primal violation per block, lambda_min per block, worst scaled violation), block
+    arrays in the order of ``form.blocks``.
     """
     nb = len(form.blocks)
     viol = np.empty(nb)
     lam_min = np.empty(nb)
-    dviol = np.empty(nb) if Z is not None else None
     scaled = 0.0
     for k, idx, pos in form.size_groups():
         c = len(idx)
         Sm = S[pos].reshape(c, k, k)
         Sm = 0.5 * (Sm + Sm.transpose(0, 2, 1))
-        parts = [Sm, _jacobi_scaled(Sm)]
-        if Z is not None:
-            Zm = Z[pos].reshape(c, k, k)
-            parts.append(0.5 * (Zm + Zm.transpose(0, 2, 1)))
-        lam = np.linalg.eigvalsh(np.concatenate(parts))
+        lam = np.linalg.eigvalsh(np.concatenate([Sm, _jacobi_scaled(Sm)]))
         viol[idx] = _relative_violation(lam[:c])
         lam_min[idx] = lam[:c, 0]
-        scaled = max(scaled, float(np.max(-lam[c:2 * c, 0])))
-        if Z is not None:
-            dviol[idx] = _relative_violation(lam[2 * c:])
-    return viol, lam_min, max(0.0, scaled), dviol
+        scaled = max(scaled, float(np.max(-lam[c:, 0])))
+    return viol, lam_min, max(0.0, scaled)
 
 
-def _violations(form, stacked):
-    """{block name: relative violation} and the eigenvalues per block (not on the hot path)."""
-    eigs = _block_eigs(form, stacked)
-    viol = {}
-    for i, b in enumerate(form.blocks):
-        lam = eigs[i]
-        viol[b.name] = max(0.0, -float(lam[0])) / max(1.0, float(np.max(np.abs(lam))))
-    return viol, eigs
+def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None, *,
+            relaxed: bool = False) -> Certificate:
+    """Primal certificate of ``y`` and, with a dual ``Z`` (stacked full blocks), the gap.
 
-
-def _scaled_violation(form, stacked) -> float:
-    """max over blocks of -lambda_min(D^-1/2 S D^-1/2), D = |diag S| (floored), batched by size."""
-    worst = 0.0
-    for k, idx, pos in form.size_groups():
-        mats = stacked[pos].reshape(len(idx), k, k)
-        mats = 0.5 * (mats + mats.transpose(0, 2, 1))
-        lam = np.linalg.eigvalsh(_jacobi_scaled(mats))[:, 0]
-        worst = max(worst, float(np.max(-lam)))
-    return max(0.0, worst)
-
-
-def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None) -> Certificate:
-    """Primal certificate of ``y`` and, with a dual ``Z`` (stacked full blocks), the gap."""
+    ``relaxed``: Z comes from ``form.relaxed`` (padded with zero (13b) blocks); it is then
+    repaired in that form, whose dual points are dual points of ``form`` once padded.
+    """
     y = np.asarray(y, dtype=float)
     if not np.all(np.isfinite(y)):
         return Certificate(np.inf, "non-finite solution", {}, -np.inf, None, None, None, np.inf)
     S = form.slack(y, h)
-    dual = Z is not None and bool(np.all(np.isfinite(Z)))
-    viol_arr, lam_min, scaled, dv = _all_violations(form, S, Z if dual else None)
+    viol_arr, lam_min, scaled = _primal_violations(form, S)
     blocks = form.blocks
     viol = dict(zip([b.name for b in blocks], viol_arr.tolist()))
     strict = [lam + form.margin for lam, b in zip(lam_min.tolist(), blocks)
@@ -194,17 +187,46 @@ def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None) -> 
     except np.linalg.LinAlgError:
         viol["M>0"] = np.inf
     worst = max(viol, key=viol.get)
-    gap = dres = dviol = None
-    if dual:
-        cy = float(form.c @ y)
-        gap = abs(cy + float(h @ Z)) / max(1.0, abs(cy))
-        dres = float(np.max(np.abs(form.dual_map(Z) - form.c))) / max(1.0, float(np.max(np.abs(form.c))))
-        dviol = float(dv.max()) if dv.size else 0.0
-    return Certificate(
+    cert = Certificate(
         max_violation=float(viol[worst]), worst_block=worst, block_violations=viol,
-        strict_slack=min(strict) if strict else np.inf, gap=gap, dual_residual=dres,
-        dual_violation=dviol, scaled_violation=scaled,
+        strict_slack=min(strict) if strict else np.inf, gap=None, dual_residual=None,
+        dual_violation=None, scaled_violation=scaled,
     )
+    if Z is None:
+        return cert
+    if not np.all(np.isfinite(Z)):
+        cert.dual_note = "the solver's dual is not finite (optimality not checked)"
+        return cert
+    # a relaxed solve's dual is repaired in the relaxed form; a full solve's in the full form
+    # and, if that leaves the gap open, also with its (13b) blocks dropped in the relaxed form
+    # (inactive rows carry ~0 dual; a padded relaxed dual point is a dual point of the full
+    # form, and it does not pay the anchor's w Z1[13b](1, 1) at large w = 1/||x||^2)
+    tries = [True] if relaxed else ([False, True] if form.relaxed is not None else [False])
+    cy = float(form.c @ y)
+    best = None
+    for rel in tries:
+        if best is not None and best[0] <= TOL_GAP and best[1].exact:
+            break
+        dform = form.relaxed if rel else form
+        idx = form.relaxed_index if rel else slice(None)
+        anchors = anchors_for(dual_anchors(dform), h[idx])
+        if not anchors:
+            continue
+        rep = repair_dual(dform, Z[idx], anchors, h[idx])
+        Zr = form.pad_from_relaxed(rep.Z) if rel else rep.Z
+        # relative to |eps~| itself (> 0 at every x != 0; a zero objective cannot be certified)
+        gap = abs(cy + float(h @ Zr)) / abs(cy) if cy != 0 else np.inf
+        if best is None or (not rep.exact, gap) < (not best[1].exact, best[0]):
+            best = (gap, rep, Zr)
+    if best is None:
+        cert.dual_note = "no strictly feasible dual point found for this form: the dual cannot be repaired"
+        return cert
+    cert.gap, rep, Zr = best
+    cert.gap_raw = abs(cy + float(h @ Z)) / abs(cy) if cy != 0 else np.inf
+    cert.dual_residual, cert.dual_violation = rep.raw_residual, rep.raw_violation
+    cert.repair_weight, cert.repaired_residual, cert.repaired_min_eig = rep.weight, rep.residual, rep.min_eig
+    cert.repaired_Z = Zr
+    return cert
 
 
 def check_farkas(form, h: np.ndarray, Z: np.ndarray | None) -> FarkasEvidence:

@@ -73,6 +73,8 @@ class ConicForm:
     _groups: list = field(default_factory=list, repr=False)
     _tril: tuple = field(default=(), repr=False)
     _GT: object = field(default=None, repr=False)
+    #: the certificate's dual anchor (sdmpc.formulation.dual_repair), computed on first use
+    _dual_anchor: object = field(default=None, repr=False)
 
     def __post_init__(self):
         # blocks grouped by size, so that certificates run one batched eigvalsh per size

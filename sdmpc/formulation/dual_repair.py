@@ -1,0 +1,347 @@
+"""A sound repair of a solver's dual, so that the duality gap is a valid bound.
+
+The dual of ``min c^T y  s.t.  S(y) = h + G y >= 0`` is ``max -<h, Z>  s.t.  G^T Z = c, Z >= 0``.
+Weak duality, ``c^T y + <h, Z> = <S(y), Z> >= 0``, makes ``-<h, Z>`` a lower bound on the optimum
+only for a Z that is *exactly* dual feasible. Solvers return a Z with a residual
+``r = G^T Z - c`` of ~1e-8..1e-5 (relative), and near the optimum Z is low rank, so the plain
+least-norm correction onto ``G^T Z = c`` pushes eigenvalues that were ~0 below zero (seen:
+lambda_min from +1.5e-12 to -1.7e-7 in every block of a Clarabel dual): such a Z proves nothing.
+
+The repair uses strictly feasible points of the dual, the **anchors** Z1 (``G^T Z1 = c``,
+``Z1 > 0``). The dual feasible set does not depend on the state (only h does), so they are
+computed once per form (cached on the ConicForm, built at backend set-up):
+Z1 = mu S1^-1 for the minimiser y1 of ``c^T y / mu - log det(I + G y)``, the central-path
+point of the right-hand side ``h = I`` (its optimality condition is exactly
+``G^T (mu S1^-1) = c``; any h gives a dual-feasible point), for each mu of :data:`ANCHOR_MUS`,
+found by a damped Newton method in numpy (continuation from the largest mu); on forms with
+constraint rows also (at the middle mu) with the rows' (1, 1) entries of h raised to each w of
+:data:`ANCHOR_WS`; a state uses the anchors whose w is nearest to its own w = 1/||x||^2.
+
+Repair of a solver's Z (symmetrised), r = G^T Z - c, for every block b:
+
+1. a least-norm correction onto ``G^T Z = c``, in one of two metrics:
+
+   * Z1's: ``D = -Z1 (G w) Z1`` with ``(G^T (Z1 x Z1) G) w = r`` (factored once per form);
+     then ``Z_b + D_b >= -(d_b + eta_b) Z1_b`` with ``d_b = max(0, -lambda_min(Z_b)) /
+     lambda_min(Z1_b)`` and ``eta_b = ||Z1_b^1/2 (G w)_b Z1_b^1/2||_F`` (``eta_b^2 = -<(G w)_b, D_b>``);
+   * Euclidean: ``D = -G (G^T G)^-1 r``; then ``Z_b + D_b >= -d_b Z1_b`` with
+     ``d_b = max(0, -lambda_min(Z_b + D_b)) / lambda_min(Z1_b)``;
+
+2. the convex combination ``Zr = (1 - t) (Z + D) + t Z1`` with the smallest
+   ``t = max_b (d_b + s) / (1 + d_b)`` (s = ``_SAFETY``), so that
+   ``Zr_b >= s Z1_b > 0`` in exact arithmetic and ``G^T Zr = c``.
+
+Every (anchor, metric) pair gives an exactly dual-feasible Zr; the one with the best bound
+``-<h, Zr>`` is kept.
+Z1's metric does better on low-rank duals (interior-point solvers near the optimum), the
+Euclidean one when the solver's Z is well inside the cone (SDPA).
+
+The result is then *checked*, not trusted: its residual (``max_i |G^T Zr - c|_i`` relative to
+the rounding scale ``max(|c_i|, (|G|^T |Zr|)_i)``) and its PSD violation
+(``max(0, -lambda_min(Zr_b)) / max |lambda(Zr_b)|``) must both be at most
+:data:`DUAL_ROUNDING`. The gap computed with Zr is then a valid bound up to that rounding.
+Its cost in the gap is ``t <S(y), Z1 - Z - D> + <S(y), D>``; measured in
+benchmarks/README.md ("Dual repair").
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+__all__ = ["DUAL_ROUNDING", "ANCHOR_MUS", "ANCHOR_WS", "DualAnchor", "DualRepair", "dual_anchors", "anchors_for", "repair_dual"]
+
+#: the repaired dual must satisfy G^T Z = c and Z >= 0 to this relative bound (rounding level:
+#: ~4500 units of roundoff, i.e. ~50 k u for the largest blocks here, k <= 90)
+DUAL_ROUNDING = 1e-12
+#: barrier parameters of the anchors Z1 = mu S1^-1 (central path of h = I); the repair keeps
+#: the best of them. No single value suits every problem (benchmarks/README.md, "Dual
+#: repair"): the CSTR's repaired gaps fall from 0.03 to 10 (3e-7 -> 2e-8 with Clarabel's
+#: dual), those of the random systems rise (7e-8 -> 1e-5 with CVXOPT's at n = 4)
+ANCHOR_MUS = (3.0, 0.3, 0.03)
+#: the anchors' (13b) constants: the gap pays t w Z1[13b](1, 1) for an inactive row, so a
+#: state with w = 1/||x||^2 >> 1 needs an anchor built with a comparable w (the one nearest
+#: in log scale is used; above DEFAULT_RELAX_ROWS_ABOVE = 1e4 the relaxed form, without rows)
+ANCHOR_WS = (1.0, 1e2, 1e4)
+#: PSD safety of the convex combination (relative to lambda_min(Z1)): keeps the repaired Z
+#: strictly inside so that rounding cannot push an eigenvalue below zero
+_SAFETY = 1e-10
+_NEWTON_MAX = 200
+
+
+@dataclass
+class DualAnchor:
+    """A strictly feasible dual point Z1 of one ConicForm and what the repair needs of it."""
+
+    Z: np.ndarray            # stacked full blocks: G^T Z = c to rounding, every block > 0
+    lam_min: np.ndarray      # lambda_min of every block of Z (order of form.blocks)
+    chol: tuple              # Cholesky factor of G^T (Z1 x Z1) G
+    groups: list             # per size group of the form: Z1's blocks, shape (count, k, k)
+    abs_GT: object           # |G|^T (CSR): the rounding scale of G^T Z
+    gram: tuple              # Cholesky factor of G^T G (the Euclidean least-norm correction)
+    mu: float                # its barrier parameter
+    w: float                 # the (13b) constant of its right-hand side (1 without rows)
+    w_pos: int               # a stack position where h carries w (-1: the form has no rows)
+    newton_iterations: int
+
+
+@dataclass
+class DualRepair:
+    """A solver's dual after :func:`repair_dual`, with the measures the status rule checks."""
+
+    Z: np.ndarray            # the repaired dual (stacked full blocks)
+    weight: float            # t of the convex combination with the anchor (0..1)
+    residual: float          # max_i |G^T Z - c|_i / max(|c_i|, (|G|^T |Z|)_i)
+    violation: float         # max_b max(0, -lambda_min(Z_b)) / max |lambda(Z_b)|
+    min_eig: float           # min_b lambda_min(Z_b) / max |lambda(Z_b)| (signed)
+    raw_residual: float      # the solver's Z: max |G^T Z - c| / max(1, max |c|)
+    raw_violation: float     # the solver's Z: max_b max(0, -lambda_min) / max(1, max |lambda|)
+
+    @property
+    def exact(self) -> bool:
+        """G^T Z = c and Z >= 0 within :data:`DUAL_ROUNDING`."""
+        return self.residual <= DUAL_ROUNDING and self.violation <= DUAL_ROUNDING
+
+
+def _blocks(form, Z):
+    """[(k, block indices, (count, k, k) symmetrised blocks)] per size group."""
+    out = []
+    for k, idx, pos in form.size_groups():
+        B = Z[pos].reshape(len(idx), k, k)
+        out.append((k, idx, 0.5 * (B + B.transpose(0, 2, 1))))
+    return out
+
+
+def _block_columns(form):
+    """Per size group: the active unknowns of each block and the blocks of G's columns
+    F_i as dense (count, active, k, k) arrays (zero-padded to the group's widest block)."""
+    G = form.G.tocsr()
+    out = []
+    for k, idx, pos in form.size_groups():
+        acts = []
+        for i in idx:
+            Gb = G[form.blocks[i].span, :]
+            acts.append(np.unique(Gb.indices))
+        width = max(len(a) for a in acts)
+        F = np.zeros((len(idx), width, k, k))
+        A = np.full((len(idx), width), -1)
+        for j, (i, act) in enumerate(zip(idx, acts)):
+            Gb = G[form.blocks[i].span, :][:, act].toarray()        # (k*k, active), column-major
+            F[j, :len(act)] = Gb.T.reshape(len(act), k, k).transpose(0, 2, 1)
+            A[j, :len(act)] = act
+        out.append((A, F))
+    return out
+
+
+def _hessian(form, cols, W):
+    """G^T (W x W) G, i.e. [<F_i, W F_j W>], from the per-group block columns."""
+    H = np.zeros((form.n_vars, form.n_vars))
+    for (A, F), (k, idx, Wb) in zip(cols, W):
+        # W F_i W for all unknowns of a block in two BLAS products: F_i W stacked, then, as
+        # (F_i W)^T = W F_i (both symmetric), (W F_i) W
+        c, width = F.shape[:2]
+        Y = (F.reshape(c, width * k, k) @ Wb).reshape(c, width, k, k)
+        X = (Y.transpose(0, 1, 3, 2).reshape(c, width * k, k) @ Wb).reshape(c, width, k * k)
+        Hb = F.reshape(c, width, k * k) @ X.transpose(0, 2, 1)
+        for j in range(len(idx)):
+            act = A[j][A[j] >= 0]
+            H[np.ix_(act, act)] += Hb[j, :len(act), :len(act)]
+    return 0.5 * (H + H.T)
+
+
+def _log_det(W):
+    """Sum of log det over blocks, -inf when a block is not positive definite."""
+    total = 0.0
+    for k, idx, B in W:
+        try:
+            Lc = np.linalg.cholesky(B)
+        except np.linalg.LinAlgError:
+            return -np.inf
+        total += 2.0 * float(np.sum(np.log(np.diagonal(Lc, axis1=1, axis2=2))))
+    return total
+
+
+def _stack(form, W):
+    out = np.empty(form.stack_size)
+    for (k, idx, pos), (_, _, B) in zip(form.size_groups(), W):
+        out[pos] = B.transpose(0, 2, 1).reshape(len(idx), k * k)
+    return out
+
+
+def _newton(form, cols, eye, mu, y):
+    """Minimise ``c^T y / mu - log det(I + G y)`` from the strictly feasible ``y`` (damped
+    Newton, full steps once the Newton decrement is below 1/4); (y, S^-1 blocks, iterations)
+    or None."""
+    c = form.c / mu
+
+    def merit(v):
+        return float(c @ v) - _log_det(_blocks(form, form.slack(v, eye)))
+
+    f = merit(y)
+    for it in range(_NEWTON_MAX):
+        Si = [(k, idx, np.linalg.inv(B)) for k, idx, B in _blocks(form, form.slack(y, eye))]
+        Si = [(k, idx, 0.5 * (B + B.transpose(0, 2, 1))) for k, idx, B in Si]
+        g = c - form.dual_map(_stack(form, Si))
+        try:
+            dy = -sla.cho_solve(sla.cho_factor(_hessian(form, cols, Si)), g)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        dec = float(np.sqrt(max(0.0, -g @ dy)))
+        if dec < 1e-7:                      # quadratic convergence: the decrement is at rounding next
+            return y, Si, it
+        step = 1.0
+        if dec >= 0.25:
+            while step > 1e-12:
+                f_new = merit(y + step * dy)
+                if f_new <= f - 0.25 * step * dec * dec:
+                    break
+                step *= 0.5
+            else:
+                return None
+        y = y + step * dy
+        f = merit(y)
+        if not np.isfinite(f):
+            return None
+    return None
+
+
+def _compute_anchors(form) -> list:
+    """One DualAnchor per mu of :data:`ANCHOR_MUS` at w~ = 1 and, at the middle mu, one per
+    larger w~ of :data:`ANCHOR_WS` (continuation from the largest mu, then up in w~); w~ only
+    where the form has (13b) rows."""
+    eye = np.zeros(form.stack_size)
+    for b in form.blocks:
+        eye[b.span] = np.eye(b.size).ravel()
+    # where the (13b) constant w = 1/||x||^2 enters h (the (1, 1) entry of every row's block)
+    w_entries = np.zeros(form.stack_size)
+    if "w" in form.theta_slices:
+        w_entries = np.asarray(form.H[:, form.theta_slices["w"]].todense()).ravel()
+    levels = ANCHOR_WS if np.any(w_entries) else ANCHOR_WS[:1]
+    w_pos = int(np.flatnonzero(w_entries)[0]) if np.any(w_entries) else -1
+    cols = _block_columns(form)
+    try:
+        gram = sla.cho_factor((form.G.T @ form.G).toarray())
+    except np.linalg.LinAlgError:     # G without full column rank: no least-norm correction
+        return []
+    abs_GT = abs(form.G).T.tocsr()
+    anchors = []
+    y_mu = np.zeros(form.n_vars)      # S = I: strictly feasible for h = I
+    for mu in sorted(ANCHOR_MUS, reverse=True):
+        y = y_mu
+        # the raised-w anchors only at the middle mu: each costs Newton steps with a dense
+        # Hessian (O(unknowns^2 k^2) per block), the set-up's dominant cost from n = 6 on
+        for i, w in enumerate(levels if mu == ANCHOR_MUS[len(ANCHOR_MUS) // 2] else levels[:1]):
+            # h = I + (w - 1) at the w entries: raising w only raises S, so y stays feasible
+            out = _newton(form, cols, eye + (w - 1.0) * w_entries, mu, y)
+            if out is None:
+                break
+            y, Si, it = out
+            if i == 0:
+                y_mu = y
+            anchor = _anchor_from(form, cols, Si, mu, w, w_pos, it, abs_GT, gram)
+            if anchor is not None:
+                anchors.append(anchor)
+    return anchors
+
+
+def _anchor_from(form, cols, Si, mu, w, w_pos, it, abs_GT, gram):
+    """The DualAnchor mu S^-1 of a converged central-path point, or None."""
+    Z1 = [(k, idx, mu * B) for k, idx, B in Si]
+    try:
+        chol = sla.cho_factor(_hessian(form, cols, Z1))
+    except np.linalg.LinAlgError:
+        return None
+    Zs = _stack(form, Z1)
+    groups = [B for _, _, B in Z1]
+    # two corrections in Z1's own metric remove what Newton's tolerance left of G^T Z1 - c
+    for _ in range(2):
+        Zs = Zs + _metric_correction(form, groups, chol, form.dual_map(Zs) - form.c)[0]
+    lam = np.empty(len(form.blocks))
+    W = _blocks(form, Zs)
+    for k, idx, B in W:
+        lam[idx] = np.linalg.eigvalsh(B)[:, 0]
+    if not np.all(lam > 0):
+        return None
+    return DualAnchor(Z=Zs, lam_min=lam, chol=chol, groups=[B for _, _, B in W], abs_GT=abs_GT,
+                      gram=gram, mu=mu, w=w, w_pos=w_pos, newton_iterations=it)
+
+
+def anchors_for(anchors: list, h: np.ndarray) -> list:
+    """The anchors whose w~ is nearest (in log scale) to the w = 1/||x||^2 that ``h`` carries."""
+    if not anchors or anchors[0].w_pos < 0:
+        return anchors
+    lw = np.log(max(float(h[anchors[0].w_pos]), 1e-300))
+    best = min({a.w for a in anchors}, key=lambda v: abs(np.log(v) - lw))
+    return [a for a in anchors if a.w == best]
+
+
+def _metric_correction(form, groups, chol, r):
+    """D = -Z1 (G w) Z1 with G^T (Z1 x Z1) G w = r (so G^T D = -r), and eta_b per block."""
+    Gw = form.G @ sla.cho_solve(chol, r, check_finite=False)
+    D = np.empty(form.stack_size)
+    eta = np.empty(len(form.blocks))
+    for (k, idx, pos), Z1 in zip(form.size_groups(), groups):
+        X = Gw[pos].reshape(len(idx), k, k)
+        Db = -(Z1 @ X @ Z1)
+        D[pos] = Db.reshape(len(idx), k * k)                      # symmetric: layout-free
+        eta[idx] = np.sqrt(np.maximum(0.0, -np.einsum("bpq,bpq->b", X, Db)))
+    return D, eta
+
+
+def dual_anchors(form) -> list:
+    """The anchors of ``form`` (computed on first use, then cached on the form); empty when no
+    central-path point could be computed (the repair is then impossible)."""
+    if form._dual_anchor is None:
+        form._dual_anchor = _compute_anchors(form)
+    return form._dual_anchor
+
+
+def _relative_min_eig(lam):
+    """Per block lambda_min / max(tiny, max |lambda|) from ascending eigenvalues."""
+    scale = np.maximum(np.abs(lam[:, 0]), np.abs(lam[:, -1]))
+    return lam[:, 0] / np.maximum(scale, 1e-300)
+
+
+def repair_dual(form, Z: np.ndarray, anchors: list, h: np.ndarray) -> DualRepair:
+    """Repair the solver's dual ``Z`` (stacked full blocks of ``form``) for the right-hand side
+    ``h``; see the module docstring. Every (anchor, metric) pair gives an exactly feasible dual;
+    the one with the best bound ``-<h, Z>`` is kept (any of them is valid)."""
+    W = _blocks(form, Z)
+    nb = len(form.blocks)
+    Zsym = _stack(form, W)
+    r = form.dual_map(Zsym) - form.c
+    raw_res = float(np.max(np.abs(r))) / max(1.0, float(np.max(np.abs(form.c))))
+    Zc = Zsym - form.G @ sla.cho_solve(anchors[0].gram, r, check_finite=False)        # Euclidean least-norm correction
+    lam_raw, lam_c, raw_viol = np.empty(nb), np.empty(nb), np.empty(nb)
+    for (k, idx, B), (_, _, C) in zip(W, _blocks(form, Zc)):
+        lam = np.linalg.eigvalsh(np.concatenate([B, C]))[:, [0, -1]]     # one LAPACK batch
+        c = len(idx)
+        lam_raw[idx], lam_c[idx] = lam[:c, 0], lam[c:, 0]
+        raw_viol[idx] = np.maximum(0.0, -lam[:c, 0]) / np.maximum(1.0, np.maximum(-lam[:c, 0], lam[:c, 1]))
+    best = None
+    hz, hc = float(h @ Zsym), float(h @ Zc)
+    for anchor in anchors:
+        mu = anchor.lam_min
+        h1 = float(h @ anchor.Z)
+        # Z1's metric: Zsym + D >= -(d + eta) Z1 per block
+        D, eta = _metric_correction(form, anchor.groups, anchor.chol, r)
+        d = np.maximum(0.0, -lam_raw) / mu + eta
+        # Euclidean: Zc >= -dc Z1 per block
+        dc = np.maximum(0.0, -lam_c) / mu
+        for base, hb, dd in ((D, hz + float(h @ D), d), (None, hc, dc)):
+            t = min(1.0, float(np.max((dd + _SAFETY) / (1.0 + dd))))
+            bound = -((1.0 - t) * hb + t * h1)          # -<h, (1 - t) base + t Z1>
+            if best is None or bound > best[0]:
+                best = (bound, base, t, anchor)
+    _, D, t, anchor = best
+    Zr = (1.0 - t) * (Zc if D is None else Zsym + D) + t * anchor.Z
+    res = np.abs(form.dual_map(Zr) - form.c)
+    scale = np.maximum(np.abs(form.c), anchor.abs_GT @ np.abs(Zr))
+    residual = float(np.max(res / np.maximum(scale, 1e-300)))
+    rel = np.empty(nb)
+    for k, idx, B in _blocks(form, Zr):
+        rel[idx] = _relative_min_eig(np.linalg.eigvalsh(B))
+    min_eig = float(rel.min())
+    return DualRepair(Z=Zr, weight=t, residual=residual, violation=max(0.0, -min_eig), min_eig=min_eig,
+                      raw_residual=raw_res, raw_violation=float(raw_viol.max()))

@@ -1,0 +1,146 @@
+"""The dual side of the certificate: the sound repair, the gap relative to |eps~|, sol.reason."""
+import numpy as np
+import pytest
+import scipy.sparse.linalg as spla
+
+import sdmpc
+from sdmpc.formulation import DUAL_ROUNDING, TOL_GAP, TOL_VIOLATION, certify
+from sdmpc.formulation.dual_repair import dual_anchors
+from tests.conftest import core_backends
+
+
+def _min_rel_eig(form, Z):
+    """min over blocks of lambda_min(Z_b) / max |lambda(Z_b)|, recomputed block by block."""
+    worst = np.inf
+    for b in form.blocks:
+        B = Z[b.span].reshape((b.size, b.size), order="F")
+        lam = np.linalg.eigvalsh(0.5 * (B + B.T))
+        worst = min(worst, lam[0] / max(np.abs(lam).max(), 1e-300))
+    return worst
+
+
+@pytest.fixture(scope="module")
+def cstr_solutions(cstr, cstr_form):
+    return {name: sdmpc.backends.get(name).setup(cstr_form).solve(cstr.x0) for name in core_backends()}
+
+
+def test_anchors_are_strictly_feasible_duals(cstr_form):
+    anchors = dual_anchors(cstr_form)
+    assert anchors and dual_anchors(cstr_form) is anchors          # computed once, cached on the form
+    for a in anchors:
+        assert np.max(np.abs(cstr_form.dual_map(a.Z) - cstr_form.c)) <= 1e-12
+        assert _min_rel_eig(cstr_form, a.Z) > 1e-8                 # strictly inside the cone
+
+
+@pytest.mark.parametrize("name", core_backends())
+def test_repaired_dual_is_exactly_feasible(cstr_solutions, cstr_form, cstr, name):
+    """G^T Z = c and Z >= 0 to DUAL_ROUNDING, recomputed here; the gap is computed with it."""
+    sol = cstr_solutions[name]
+    cert = sol.certificate
+    Z = cert.repaired_Z
+    res = np.abs(cstr_form.dual_map(Z) - cstr_form.c)
+    scale = np.maximum(np.abs(cstr_form.c), abs(cstr_form.G).T @ np.abs(Z))
+    assert np.max(res / scale) <= DUAL_ROUNDING
+    assert _min_rel_eig(cstr_form, Z) >= -DUAL_ROUNDING
+    theta, _ = cstr_form.theta(cstr.x0)
+    h = cstr_form.rhs(theta)
+    eps_t = float(cstr_form.c @ sol.y)
+    # the gap is relative to |eps~| (not max(1, .)), with the repaired dual
+    assert cert.gap == pytest.approx(abs(eps_t + h @ Z) / abs(eps_t), rel=1e-9, abs=1e-15)
+
+
+def test_plain_projection_is_not_psd_but_the_repair_is(cstr_solutions, cstr_form):
+    """The least-norm correction alone (what ipm and sdpa used to do) leaves Clarabel's
+    low-rank dual with negative eigenvalues far beyond rounding: it proves nothing."""
+    if "clarabel" not in cstr_solutions:
+        pytest.skip("clarabel not installed")
+    Z = cstr_solutions["clarabel"].Z
+    G = cstr_form.G
+    r = cstr_form.dual_map(Z) - cstr_form.c
+    w = spla.spsolve((G.T @ G).tocsc(), r)
+    projected = Z - G @ w
+    assert np.max(np.abs(cstr_form.dual_map(projected) - cstr_form.c)) <= 1e-9
+    assert _min_rel_eig(cstr_form, projected) < -100 * DUAL_ROUNDING
+    assert _min_rel_eig(cstr_form, cstr_solutions["clarabel"].certificate.repaired_Z) >= -DUAL_ROUNDING
+
+
+def test_weak_duality_across_backends(cstr_solutions, cstr):
+    """Every repaired dual's bound is below every certified-feasible eps (of any backend), and a
+    certified optimum is within TOL_GAP of every other feasible eps."""
+    s2 = float(np.dot(cstr.x0, cstr.x0))
+    form = sdmpc.formulate(cstr.problem)
+    h = form.rhs(form.theta(cstr.x0)[0])
+    lower = {n: -float(h @ s.certificate.repaired_Z) * s2 for n, s in cstr_solutions.items()}
+    feasible = {n: s.eps for n, s in cstr_solutions.items() if s.certificate.feasible}
+    assert feasible
+    for lo in lower.values():
+        for eps in feasible.values():
+            assert lo <= eps * (1 + 1e-9)
+    for n, s in cstr_solutions.items():
+        if s.status == "optimal":
+            for eps in feasible.values():
+                assert s.eps <= eps * (1 + TOL_GAP) + 1e-9 * eps
+
+
+def test_old_rule_certified_an_eps_off_by_more_than_its_gap(pendulum):
+    """One pendulum vertex at delta = 0.01 (no constraints): Clarabel 0.11's eps is ~1.0e-6
+    (relative) above cvxopt's certified optimum, while its dual as returned shows a gap of
+    ~6e-8, which the former rule accepted as "optimal". The repaired dual's gap covers the
+    distance, so it is not optimal now. (Measured 2026-12-15: clarabel 0.941621629, cvxopt
+    0.941620650, repaired gap 3e-4.)"""
+    if "clarabel" not in sdmpc.backends.available() or "cvxopt" not in sdmpc.backends.available():
+        pytest.skip("needs clarabel and cvxopt")
+    p = pendulum.problem
+    q = sdmpc.Problem(A=[p.A[1]], B=p.B[1], Q=p.Q, R=p.R, delta_max=0.01)
+    ref = sdmpc.solve_lmi(q, pendulum.x0, backend="cvxopt")
+    sol = sdmpc.solve_lmi(q, pendulum.x0, backend="clarabel")
+    assert ref.status == "optimal", ref.reason
+    assert sol.certificate.feasible
+    off = (sol.eps - ref.eps) / ref.eps
+    if off > TOL_GAP:                 # the situation the rule must not certify
+        assert sol.certificate.gap_raw < TOL_GAP        # the unrepaired gap would have
+        assert sol.status == "inaccurate"
+        assert sol.certificate.gap >= off * (1 - 1e-3)  # the sound gap covers the true distance
+        assert sol.reason.startswith("gap ") and f"> {TOL_GAP:g}" in sol.reason
+    # whatever Clarabel returns: a certified optimum is within its gap of the optimum
+    if sol.status == "optimal":
+        assert off <= TOL_GAP
+
+
+def test_eps_lowered_by_ten_percent_is_refused(cstr_solutions, cstr_form, cstr):
+    name = next(iter(cstr_solutions))
+    sol = cstr_solutions[name]
+    theta, _ = cstr_form.theta(cstr.x0)
+    h = cstr_form.rhs(theta)
+    y = sol.y.copy()
+    y[cstr_form.var_slices["eps"]] *= 0.9
+    cert = certify(cstr_form, y, h, sol.Z)
+    assert not cert.feasible
+    assert not (cert.feasible and cert.gap_ok)
+    assert any(f.startswith(("primal violation", "scaled violation")) for f in cert.failures())
+
+
+@pytest.mark.skipif("scs" not in sdmpc.backends.available(), reason="scs not installed")
+def test_reason_names_the_failing_part(cstr_form, cstr):
+    """sol.reason is "" when optimal and names part, value and tolerance otherwise."""
+    scs = sdmpc.backends.get("scs").setup(cstr_form, max_iters=200).solve(cstr.x0)
+    assert scs.status == "inaccurate"
+    assert f"primal violation {scs.max_violation:.2e} > {TOL_VIOLATION:g} in block {scs.worst_block}" in scs.reason
+    ok = sdmpc.backends.get(core_backends()[0]).setup(cstr_form).solve(cstr.x0)
+    assert ok.status == "optimal" and ok.reason == ""
+    # no dual: feasible but optimality unchecked, and the reason says so
+    theta, _ = cstr_form.theta(cstr.x0)
+    raw = sdmpc.solution.RawResult(y=ok.y, Z=None, outcome="solved", solver_status="test")
+    nodual = sdmpc.solution.make_solution(cstr_form, raw, cstr_form.rhs(theta), 1.0, cstr.x0, "test")
+    assert nodual.status == "inaccurate" and "no dual" in nodual.reason
+    # a verified or refuted infeasibility claim: the reason carries the Farkas evidence
+    far = sdmpc.backends.get(core_backends()[0]).setup(cstr_form).solve([100.0, 1000.0])
+    assert far.status in ("infeasible", "failed") and far.reason
+
+
+@pytest.mark.skipif("scs" not in sdmpc.backends.available(), reason="scs not installed")
+def test_compare_shows_the_reason(cstr):
+    from sdmpc.compare import compare_backends
+    res = compare_backends(cstr.problem, cstr.x0, backends=["scs"], options={"scs": {"max_iters": 200}})
+    row = res.rows[0]
+    assert row["status"] == "inaccurate" and row["reason"].startswith("primal violation")
