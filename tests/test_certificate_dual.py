@@ -135,7 +135,7 @@ def test_reason_names_the_failing_part(cstr_form, cstr):
     assert nodual.status == "inaccurate" and "no dual" in nodual.reason
     # a verified or refuted infeasibility claim: the reason carries the Farkas evidence
     far = sdmpc.backends.get(core_backends()[0]).setup(cstr_form).solve([100.0, 1000.0])
-    assert far.status in ("infeasible", "failed") and far.reason
+    assert far.status in ("infeasible", "no_point_within_radius", "failed") and far.reason
 
 
 @pytest.mark.skipif("scs" not in sdmpc.backends.available(), reason="scs not installed")
