@@ -51,6 +51,14 @@ class BackendComparison:
         return any(r["status"] == "optimal" for r in self.rows)
 
 
+def _reason(sol) -> str | None:
+    """The row's reason: why a solution is not optimal (``sol.reason``: the failing part of the
+    status rule with its value against its tolerance) and the solve's notes, each once."""
+    notes = "; ".join(sol.notes)
+    parts = [notes] if sol.reason in notes else [sol.reason, notes]
+    return "; ".join(p for p in parts if p) or None
+
+
 def _row(name, **kw):
     row = dict.fromkeys(ROW_FIELDS)
     row.update(backend=name, **kw)
@@ -134,10 +142,7 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
             gap=sol.gap, setup_time=solver.setup_time, solve_time=statistics.median(times),
             solve_time_min=min(times), wall_time=statistics.median(s.wall_time for s in sols),
             iterations=sol.iterations, repeats=len(sols), solver_status=sol.solver_status,
-            # why it is not optimal (the failing part of the status rule and its value against
-            # its tolerance); for an optimal row the notes (e.g. "solver said ... but the
-            # certificate and the gap pass")
-            reason=sol.reason or "; ".join(sol.notes) or None,
+            reason=_reason(sol),
         ))
     # the best certified eps: the smallest eps among certified-feasible points (each is a
     # valid upper bound on the optimum, so the smallest is the best)

@@ -143,4 +143,5 @@ def test_compare_shows_the_reason(cstr):
     from sdmpc.compare import compare_backends
     res = compare_backends(cstr.problem, cstr.x0, backends=["scs"], options={"scs": {"max_iters": 200}})
     row = res.rows[0]
-    assert row["status"] == "inaccurate" and row["reason"].startswith("primal violation")
+    assert row["status"] == "inaccurate"
+    assert f"primal violation {row['max_violation']:.2e} > {TOL_VIOLATION:g}" in row["reason"]

@@ -28,9 +28,7 @@ def test_compare_json_matches_the_run(tmp_path, capsys):
 
 def test_infeasible_state_exit_code_1(capsys):
     assert main(["compare", "--state", "100,1000", "--backends", "cvxopt", "--repeat", "1"]) == 1
-    # the row's reason (sol.reason): "no feasible point within radius ... but infeasibility is not
-    # proved", or the proof of infeasibility
-    assert "infeasib" in capsys.readouterr().out
+    assert "infeasible" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("argv, msg", [
