@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from . import backends, examples
 from .backends import BackendUnavailable
-from .formulation import ConicForm, formulate
+from .formulation import ConicForm, ProblemTooLarge, formulate
 from .feasibility import bisect_feasible, certified_feasibility, max_sampling_interval
 from .io import load_example
 from .mpc.offline import OfflineMPC
@@ -21,7 +21,7 @@ from .sim import Trajectory, simulate
 from .solution import LMISolution
 
 __all__ = ["Problem", "MixedConstraintWarning", "ConicForm", "formulate", "solve_lmi", "LMISolution",
-           "BackendUnavailable", "backends", "examples", "load_example",
+           "BackendUnavailable", "ProblemTooLarge", "backends", "examples", "load_example",
            "max_sampling_interval", "bisect_feasible", "certified_feasibility", "OfflineMPC",
            "OnlineMPC", "simulate", "Trajectory"]
 __version__ = "0.1.0"
@@ -36,6 +36,7 @@ def solve_lmi(problem: Problem, x, backend: str = "clarabel", **options) -> LMIS
     """
     if not isinstance(problem, Problem):
         raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
-    form_opts = {k: options.pop(k) for k in ("margin", "scale_delta") if k in options}
+    form_opts = {k: options.pop(k) for k in ("margin", "scale_delta", "max_memory", "max_seconds")
+                 if k in options}
     solver = backends.get(backend).setup(formulate(problem, **form_opts), **options)
     return solver.solve(x)

@@ -22,14 +22,17 @@ import numpy as np
 from .formulation.lmi import DEFAULT_MARGIN
 from .problem import Problem, as_state
 
-__all__ = ["theorem1_cvxpy"]
+__all__ = ["theorem1_cvxpy", "set_state"]
 
 
-def theorem1_cvxpy(problem: Problem, x, *, margin: float = DEFAULT_MARGIN, scale_delta: bool = True):
+def theorem1_cvxpy(problem: Problem, x=None, *, margin: float = DEFAULT_MARGIN, scale_delta: bool = True):
     """The CVXPY problem of Theorem 1 at state ``x``; returns ``(prob, variables)``.
 
     ``variables`` maps "M", "L", "N", "eps" to the normalised CVXPY variables; after
     ``prob.solve()`` the physical values are ``||x||^2`` times theirs and ``K = L M^-1``.
+    ``x=None``: the state enters as parameters (``variables["x~"]`` = x / ||x||,
+    ``variables["w"]`` = 1 / ||x||^2; DPP, so CVXPY compiles the problem once), set by
+    :func:`set_state` before each solve — how a user re-solves for a new state.
     ``scale_delta``: the exact congruence of :func:`sdmpc.formulation.lmi.build_lmis` (rows and
     columns carrying -delta_max M scaled by delta_max^-1/2; same feasible set, better scaled;
     without it Clarabel fails on the CSTR at x0).
@@ -38,12 +41,11 @@ def theorem1_cvxpy(problem: Problem, x, *, margin: float = DEFAULT_MARGIN, scale
 
     if not isinstance(problem, Problem):
         raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
-    x = as_state(x, problem.n)
-    s = float(np.linalg.norm(x))
-    if s == 0.0:
-        raise ValueError("x must be non-zero")
     n, m = problem.n, problem.m
-    xt, w = (x / s).reshape(n, 1), 1.0 / (s * s)
+    if x is None:
+        xt, w = cp.Parameter((n, 1), name="x~"), cp.Parameter(nonneg=True, name="w")
+    else:
+        xt, w = _normalised(as_state(x, n))
     M = cp.Variable((n, n), symmetric=True)
     L = cp.Variable((m, n))
     N = cp.Variable((2 * n, n))
@@ -77,4 +79,22 @@ def theorem1_cvxpy(problem: Problem, x, *, margin: float = DEFAULT_MARGIN, scale
         for F in (Fc, Fd):
             k = F.shape[0]
             cons.append(-0.5 * (F + F.T) - margin * np.eye(k) >> 0)
-    return cp.Problem(cp.Minimize(eps), cons), {"M": M, "L": L, "N": N, "eps": eps}
+    variables = {"M": M, "L": L, "N": N, "eps": eps}
+    if x is None:
+        variables.update({"x~": xt, "w": w})
+    return cp.Problem(cp.Minimize(eps), cons), variables
+
+
+def _normalised(x):
+    s = float(np.linalg.norm(x))
+    if s == 0.0:
+        raise ValueError("x must be non-zero")
+    return (x / s).reshape(-1, 1), 1.0 / (s * s)
+
+
+def set_state(variables: dict, x) -> float:
+    """Set the state parameters of ``theorem1_cvxpy(problem, None)``; returns s = ||x||."""
+    xt = variables["x~"]
+    x = as_state(x, xt.shape[0])
+    xt.value, variables["w"].value = _normalised(x)
+    return float(np.linalg.norm(x))

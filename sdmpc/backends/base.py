@@ -70,6 +70,9 @@ class Backend:
     modules: ClassVar[tuple] = ()
     #: options every backend understands (consumed here, not passed to the solver)
     common_options: ClassVar[tuple] = ("relax_rows_above", "warm_start")
+    #: whether ``solve(x, max_iter=k)`` caps one solve's iterations (the iteration budget of
+    #: OnlineMPC's ``deadline``); the other backends cannot be stopped part-way
+    iteration_budget: ClassVar[bool] = False
 
     # ------------------------------------------------------------ availability
     @classmethod

@@ -122,6 +122,8 @@ class IpmBackend(Backend):
 
     name = "ipm"
     modules = ("numba",)
+    iteration_budget = True
+    _call_max_iter = None        # this solve's iteration cap (solve(max_iter=...)), else None
 
     # ------------------------------------------------------------------ setup
     def _prepare(self, form, options):
@@ -204,9 +206,23 @@ class IpmBackend(Backend):
             self._last[id(data)] = point
         return raw
 
+    def solve(self, x, *, M_prev=None, max_iter=None):
+        """:meth:`Backend.solve`; ``max_iter`` (an integer >= 1) caps this call's iterations
+        below the option ``max_iter`` (OnlineMPC's ``deadline`` sets it per step). A solve
+        stopped by it returns its best iterate, which the certificate judges as always."""
+        if max_iter is None:
+            return super().solve(x, M_prev=M_prev)
+        if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+            raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+        self._call_max_iter = int(max_iter)
+        try:
+            return super().solve(x, M_prev=M_prev)
+        finally:
+            self._call_max_iter = None
+
     def _solve(self, data, h, warm):
         t0 = time.perf_counter()
-        raw = _solve_hsd(data, np.asarray(h, dtype=float), warm)
+        raw = _solve_hsd(data, np.asarray(h, dtype=float), warm, self._call_max_iter)
         raw.solve_time = time.perf_counter() - t0
         return raw
 
@@ -218,8 +234,9 @@ def _csr(A):
             np.ascontiguousarray(A.data, dtype=float))
 
 
-def _solve_hsd(data, h, warm):
-    """Run the compiled embedding (:func:`_hsd`) and turn its output into a RawResult."""
+def _solve_hsd(data, h, warm, max_iter=None):
+    """Run the compiled embedding (:func:`_hsd`) and turn its output into a RawResult;
+    ``max_iter``: this solve's iteration cap, if below the option's."""
     n, N = data.c.size, data.perm.size
     hi = np.ascontiguousarray(h[data.perm])
     mode, y0, Z0 = 0, np.zeros(n), np.zeros(N)
@@ -230,9 +247,13 @@ def _solve_hsd(data, h, warm):
             if Zw is not None and np.shape(Zw) == (N,) and np.all(np.isfinite(Zw)):
                 mode, Z0 = 1, np.ascontiguousarray(np.asarray(Zw, dtype=float)[data.perm])
     hist = np.full((data.opts["max_iter"] + 1, 13), np.nan)
+    ipar = data.ipar
+    if max_iter is not None and max_iter < ipar[0]:
+        ipar = ipar.copy()
+        ipar[0] = max_iter
     (code, it, y, Zi, tau, kappa, hz, yb, Zb, taub, pres, dres, relgap, has_warm, yw, Zw) = _hsd(
         data.blk, data.nu, data.Gs, data.GTs, data.fptr, data.fa, data.fc, data.fv,
-        data.c, hi, data.G_pinv, y0, Z0, mode, data.fpar, data.ipar, hist, data.ws)
+        data.c, hi, data.G_pinv, y0, Z0, mode, data.fpar, ipar, hist, data.ws)
     status = _STATUS[code]
     info = {"warm": mode > 0}
     if data.opts["verbose"]:

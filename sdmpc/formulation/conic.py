@@ -1,8 +1,8 @@
 """Backend-neutral conic form of Theorem 1: ``min c^T y  s.t.  mat_b(h(theta) + G y) >= 0``.
 
 The symbolic blocks of :mod:`sdmpc.formulation.lmi` are vectorised (each k x k block as its
-k^2 entries, column-major) and stacked; CasADi Jacobians give the constant sparse matrix G
-(d S / d y) and the right-hand side ``h(theta) = h0 + H theta``. Both are extracted once per
+k^2 entries, column-major) and stacked; their constant coefficients (:mod:`.extract`) give the
+sparse matrix G (d S / d y) and the right-hand side ``h(theta) = h0 + H theta``. Both are extracted once per
 problem; for a new state only ``theta`` and therefore ``h`` change.
 
 Backends translate the stacked full-matrix representation into their own cone format
@@ -17,7 +17,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..problem import Problem
+from .extract import affine_coefficients
 from .lmi import DEFAULT_MARGIN, build_lmis
+from .size import check_size
 
 __all__ = ["ConicForm", "Block", "formulate", "svec_operator"]
 
@@ -34,17 +36,6 @@ class Block:
     @property
     def span(self) -> slice:
         return slice(self.offset, self.offset + self.size * self.size)
-
-
-def _to_csc(dm: ca.DM) -> sp.csc_matrix:
-    sparsity = dm.sparsity()
-    rows, cols = dm.shape
-    colind = np.array(sparsity.colind(), dtype=np.int64)
-    row = np.array(sparsity.row(), dtype=np.int64)
-    data = np.array(dm.nonzeros(), dtype=float)
-    mat = sp.csc_matrix((data, row, colind), shape=(rows, cols))
-    mat.eliminate_zeros()
-    return mat
 
 
 @dataclass(eq=False)
@@ -197,24 +188,18 @@ def conic_from_blocks(problem: Problem, parts, y: ca.SX, theta: ca.SX, c: np.nda
                       var_slices: dict, theta_slices: dict, margin: float, scale_delta: bool,
                       nesting: bool) -> ConicForm:
     """Vectorise symbolic PSD blocks ``parts`` = [(name, kind, S)] and extract their affine
-    coefficients in (y, theta) with CasADi Jacobians: the one place a ConicForm is made."""
+    coefficients in (y, theta) (:func:`.extract.affine_coefficients`): the one place a ConicForm is made."""
     vecs, blocks, offset = [], [], 0
     for name, kind, S in parts:
         k = S.shape[0]
         vecs.append(ca.vec(S))
         blocks.append(Block(name=name, kind=kind, size=k, offset=offset))
         offset += k * k
-    g = ca.vertcat(*vecs)
-    # the blocks are affine in (y, theta): the Jacobians are constant, checked here
-    Jy = ca.jacobian(g, y)
-    Jt = ca.jacobian(g, theta)
-    if ca.depends_on(Jy, ca.vertcat(y, theta)) or ca.depends_on(Jt, ca.vertcat(y, theta)):
-        raise RuntimeError("internal error: LMI blocks are not affine in (y, theta)")
-    f = ca.Function("conic", [y, theta], [g, Jy, Jt])
-    g0, Gd, Hd = f(np.zeros(y.shape[0]), np.zeros(theta.shape[0]))
+    # the blocks are affine in (y, theta) (checked there): constant coefficients
+    g0, G, H = affine_coefficients(ca.vertcat(*vecs), y, theta)
     return ConicForm(
-        problem=problem, c=np.asarray(c, dtype=float), G=_to_csc(Gd), h0=np.array(g0.full()).ravel(),
-        H=_to_csc(Hd), blocks=tuple(blocks), var_slices=var_slices, theta_slices=theta_slices,
+        problem=problem, c=np.asarray(c, dtype=float), G=G, h0=g0,
+        H=H, blocks=tuple(blocks), var_slices=var_slices, theta_slices=theta_slices,
         margin=margin, scale_delta=scale_delta, nesting=nesting,
     )
 
@@ -231,7 +216,7 @@ def _extract(problem: Problem, margin: float, scale_delta: bool, nesting: bool,
 
 
 def formulate(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta: bool = True,
-              nesting: bool = False) -> ConicForm:
+              nesting: bool = False, max_memory=None, max_seconds=None) -> ConicForm:
     """Build the conic form of Theorem 1 for ``problem`` (symbolic assembly, done once).
 
     Parameters
@@ -244,19 +229,39 @@ def formulate(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta: 
         feasible set and the optimal eps are unchanged up to the margin's meaning).
     nesting : bool
         Add the block ``M_prev - M >= margin I`` of Algorithm 1 (M_prev enters the rhs).
+    max_memory, max_seconds : float, optional
+        Limits of the size guard (:mod:`sdmpc.formulation.size`), checked before anything is
+        built: a problem whose estimated memory (bytes) or formulation CPU time (seconds)
+        exceeds them raises :class:`~sdmpc.formulation.size.ProblemTooLarge` naming the
+        estimate. Defaults: the environment (``SDMPC_MAX_MEMORY``, ``SDMPC_MAX_FORMULATE_SECONDS``),
+        else a quarter of the physical memory and 60 s; ``float("inf")`` for no limit.
     """
     if not isinstance(problem, Problem):
         raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
     if not (np.isfinite(margin) and margin >= 0):
         raise ValueError(f"margin must be a finite number >= 0, got {margin!r}")
+    check_size(problem, nesting=nesting, max_memory=max_memory, max_seconds=max_seconds)
     form = _extract(problem, margin, scale_delta, nesting, constraint_rows=True)
     if problem.n_constraints:
-        relaxed = _extract(problem, margin, scale_delta, nesting, constraint_rows=False)
-        keep = [b for b in form.blocks if b.kind != "13b"]
-        assert [b.name for b in keep] == [b.name for b in relaxed.blocks]
-        form.relaxed = relaxed
-        form.relaxed_index = np.concatenate([np.arange(b.offset, b.offset + b.size ** 2) for b in keep])
+        form.relaxed, form.relaxed_index = _without_rows(form)
     return form
+
+
+def _without_rows(form: ConicForm) -> tuple[ConicForm, np.ndarray]:
+    """The form without its (13b) blocks, as a row slice of the stack (the same unknowns and
+    parameters; a second extraction would give the same coefficients, tests/test_size.py)."""
+    keep = [b for b in form.blocks if b.kind != "13b"]
+    index = np.concatenate([np.arange(b.offset, b.offset + b.size ** 2) for b in keep])
+    blocks, offset = [], 0
+    for b in keep:
+        blocks.append(Block(name=b.name, kind=b.kind, size=b.size, offset=offset))
+        offset += b.size ** 2
+    relaxed = ConicForm(
+        problem=form.problem, c=form.c.copy(), G=form.G[index].tocsc(), h0=form.h0[index],
+        H=form.H[index].tocsc(), blocks=tuple(blocks), var_slices=form.var_slices,
+        theta_slices=form.theta_slices, margin=form.margin, scale_delta=form.scale_delta,
+        nesting=form.nesting)
+    return relaxed, index
 
 
 def svec_operator(form: ConicForm, triangle: str = "upper") -> sp.csr_matrix:

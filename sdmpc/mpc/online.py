@@ -21,6 +21,25 @@ Which solution is applied:
 On the first call after construction or :meth:`OnlineMPC.reset` there is nothing to fall back
 to: an infeasible first state raises :class:`InfeasibleStartError` naming the state, and a
 first solve without a certified solution raises :class:`FirstSolveError`.
+
+**Step deadline** (``OnlineMPC(p, deadline=seconds)``). A result that arrives after the deadline
+is never applied: a real-time loop would have had to apply something by then, and the previous
+(K, P) is what it had, feasible by the argument above. So every step after the first is a
+fallback (reason "deadline: ...") when its solve ran past the deadline. How the solve is kept
+within it depends on the backend:
+
+* backends that can stop part-way (``Backend.iteration_budget``: sdmpc's ``ipm``) get an
+  iteration budget per step, ``(deadline - overhead) / (time per iteration)`` with both
+  measured on this controller's last :data:`DEADLINE_HISTORY` solves (their largest values,
+  against timing noise; at least one iteration). A solve stopped by it ends at its best
+  iterate, which the status rule above judges: a certified feasible point that does not raise
+  gamma is applied, anything else falls back with the deadline named in the reason;
+* the other backends (Clarabel, CVXOPT, SDPA, SCS, MOSEK, CVXPY, chains) are not interrupted:
+  the solve runs to its end, and its result is discarded when it came too late.
+
+The first step (after construction or :meth:`reset`) has no deadline: there is no previous
+(K, P) to fall back on and no measured iteration time yet. It is solved to the end and applied
+as without a deadline; its record says whether it would have missed it (``deadline_missed``).
 """
 from __future__ import annotations
 
@@ -31,13 +50,16 @@ import numpy as np
 from .. import backends as _backends
 from ..backends.base import Backend
 from ..formulation import formulate
-from ..problem import Problem, as_state
+from ..problem import Problem, as_positive, as_state
 
-__all__ = ["OnlineMPC", "InfeasibleStartError", "FirstSolveError", "ELLIPSOID_TOL"]
+__all__ = ["OnlineMPC", "InfeasibleStartError", "FirstSolveError", "ELLIPSOID_TOL", "DEADLINE_HISTORY"]
 
 #: relative tolerance of the fallback's membership check x^T P x <= gamma (1 + tol): (13a) of a
 #: certified solution holds only up to the certificate's tolerances (TOL_SCALED_VIOLATION)
 ELLIPSOID_TOL = 1e-6
+#: the deadline's iteration budget uses the per-iteration time and the overhead (certificate,
+#: right-hand side) of this many previous solves
+DEADLINE_HISTORY = 5
 
 
 def _fmt(x) -> str:
@@ -69,8 +91,13 @@ class OnlineMPC:
     backend : str, Backend subclass or set-up Backend
         A backend name (``sdmpc.backends.available()``), a backend class, or a solver already
         set up for this problem's form (then ``options`` must be empty).
+    deadline : float or None
+        Seconds per step (see the module docstring): a solve that runs past it is stopped
+        (``ipm``) or its late result discarded (other backends), and the previous (K, P) is kept
+        as a fallback. No deadline at the first step.
     **options
-        ``margin``, ``scale_delta`` go to :func:`sdmpc.formulate`; the rest to the backend's
+        ``margin``, ``scale_delta``, ``max_memory``, ``max_seconds`` (the size guard) go to
+        :func:`sdmpc.formulate`; the rest to the backend's
         ``setup`` (solver options, ``relax_rows_above``, ``warm_start``).
 
     The controller protocol: ``u = ctrl(x)``, ``ctrl.reset()``, ``ctrl.records`` (one dict per
@@ -81,13 +108,15 @@ class OnlineMPC:
     certificate alone), ``time`` (the whole call), ``relaxed``,
     ``accepted``, ``fallback``, ``fallback_reason``, ``in_ellipsoid`` (for a fallback: whether
     x^T P_prev x <= gamma_prev (1 + ELLIPSOID_TOL), the premise of the feasibility argument),
-    ``notes``).
+    ``deadline``, ``iteration_budget`` (the cap given to the solver, None if none),
+    ``deadline_missed`` (the solve ended after the deadline), ``notes``).
     """
 
-    def __init__(self, problem: Problem, backend="clarabel", **options):
+    def __init__(self, problem: Problem, backend="clarabel", *, deadline=None, **options):
         if not isinstance(problem, Problem):
             raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
         self.problem = problem
+        self.deadline = None if deadline is None else as_positive(deadline, "deadline", " of seconds")
         if isinstance(backend, Backend):
             if options:
                 raise ValueError(f"options {sorted(options)} cannot be applied to an already set-up backend")
@@ -106,7 +135,8 @@ class OnlineMPC:
             else:
                 raise ValueError(f"backend must be a backend name (one of {_backends.available()}), a "
                                  f"Backend subclass or a set-up Backend, got {backend!r}")
-            form_opts = {k: options.pop(k) for k in ("margin", "scale_delta") if k in options}
+            form_opts = {k: options.pop(k) for k in ("margin", "scale_delta", "max_memory", "max_seconds")
+                         if k in options}
             self.form = formulate(problem, **form_opts)
             self.solver = cls.setup(self.form, **options)
         self.backend = self.solver.name
@@ -136,6 +166,7 @@ class OnlineMPC:
                "solve_time": float("nan"), "wall_time": float("nan"),
                "certificate_time": float("nan"), "relaxed": False,
                "accepted": False, "fallback": False, "fallback_reason": None, "in_ellipsoid": None,
+               "deadline": self.deadline, "iteration_budget": None, "deadline_missed": False,
                "notes": ""}
         if not np.any(x):
             # at x = 0 the infimum eps = 0 is not attained, and u = K x = 0 for every gain
@@ -145,8 +176,10 @@ class OnlineMPC:
             self.records.append(rec)
             return np.zeros(self.problem.m)
 
+        budget = self._iteration_budget()
+        rec["iteration_budget"] = budget
         try:
-            sol = self.solver.solve(x)
+            sol = self.solver.solve(x) if budget is None else self.solver.solve(x, max_iter=budget)
         except Exception as exc:   # never crash the loop on a solver-side error: record it
             if self.solution is None:
                 raise FirstSolveError(f"the first solve of Theorem 1 at x = {_fmt(x)} raised "
@@ -162,6 +195,8 @@ class OnlineMPC:
                        certificate_time=getattr(sol, "certificate_time", float("nan")),
                        certified=bool(cert is not None and cert.feasible), notes=sol.message)
             reason = self._reject_reason(sol, rec["certified"])
+        if self.deadline is not None:
+            reason = self._deadline_reason(rec, time.perf_counter() - t0, budget, reason)
 
         if reason is None:
             self.solution, self.K, self.P, self.gamma = sol, sol.K, sol.P, float(sol.eps)
@@ -177,6 +212,38 @@ class OnlineMPC:
                    time=time.perf_counter() - t0)
         self.records.append(rec)
         return u
+
+    # ------------------------------------------------------------------ deadline
+    def _iteration_budget(self) -> int | None:
+        """This step's iteration cap: None without a deadline, at the first step, for a backend
+        that cannot be stopped, or before any solve reported its iterations."""
+        if self.deadline is None or self.solution is None or not getattr(self.solver, "iteration_budget", False):
+            return None
+        per_iteration, overhead = [], []
+        for r in reversed(self.records):
+            if r["iterations"] and np.isfinite(r["solve_time"]) and np.isfinite(r["wall_time"]):
+                per_iteration.append(r["solve_time"] / r["iterations"])
+                overhead.append(r["wall_time"] - r["solve_time"])
+                if len(per_iteration) == DEADLINE_HISTORY:
+                    break
+        if not per_iteration:
+            return None
+        return max(1, int((self.deadline - max(overhead)) / max(per_iteration)))
+
+    def _deadline_reason(self, rec, elapsed: float, budget, reason):
+        """The rejection reason once the deadline is taken into account (None: apply)."""
+        rec["deadline_missed"] = bool(elapsed > self.deadline)
+        if self.solution is None:
+            return reason           # first step: no deadline (nothing to fall back on)
+        stopped = budget is not None and rec["iterations"] is not None and rec["iterations"] >= budget
+        how = (f"stopped at its iteration budget of {budget}" if stopped
+               else f"backend {self.backend} cannot be stopped part-way" if budget is None else "")
+        if rec["deadline_missed"]:
+            return (f"deadline: the solve took {elapsed:.3g} s, past the deadline of {self.deadline:g} s"
+                    + (f" ({how})" if how else "") + "; its result came too late")
+        if reason is not None and stopped:
+            return f"deadline {self.deadline:g} s: {how} ({reason})"
+        return reason
 
     # ------------------------------------------------------------------ policy
     def _reject_reason(self, sol, certified: bool) -> str | None:

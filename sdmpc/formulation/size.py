@@ -1,0 +1,189 @@
+"""Size guard: what formulating Theorem 1 will cost, estimated from the dimensions alone.
+
+:func:`sdmpc.formulate` calls :func:`check_size` before it builds anything, and refuses a
+problem whose estimate exceeds the limits with :class:`ProblemTooLarge` (naming the estimate),
+instead of running for minutes or exhausting the memory. The estimate, from n, m, the number of
+vertices and of constraint rows:
+
+* the conic program's size: unknowns ``n(n+1)/2 + m n + 2 n^2 + 1``, stacked block entries
+  ``sum k^2`` over the blocks (13a) (n+1), (13b) (n+1 each), (13c) (4n+m), (13d) (5n+m) per
+  vertex, and the nonzeros of G (dense A and B: about ``vertices (10 n^3 + ...)``);
+* formulate's peak memory and CPU time, from a model fitted to measurements of n = 4..50,
+  2-8 vertices, m = 2-8 (``benchmarks/README.md``, "Formulation size guard"; the wall time is
+  a multiple of it on a loaded machine);
+* the dense coefficient matrix G (unknowns x stacked entries x 8 bytes): the generic
+  interior-point backends form the Schur complement from G's scaled columns, and the ``ipm``
+  backend's setup stores G densely (several copies); with it, the flops of one generic Schur
+  complement (unknowns^2 x stacked entries) as context.
+
+Limits (a problem is refused when an estimate exceeds one):
+
+* memory: ``max_memory`` bytes (keyword of :func:`sdmpc.formulate`, else the environment
+  variable ``SDMPC_MAX_MEMORY``, e.g. ``"24G"``, else :data:`DEFAULT_MEMORY_FRACTION` of the
+  machine's physical memory), compared with formulate's peak and with the dense G;
+* time: ``max_seconds`` of estimated formulation CPU time (keyword, else
+  ``SDMPC_MAX_FORMULATE_SECONDS``, else :data:`DEFAULT_MAX_SECONDS`).
+
+``float("inf")`` (or ``"inf"`` in the environment) switches a limit off.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+__all__ = ["SizeEstimate", "ProblemTooLarge", "estimate_size", "check_size", "DEFAULT_MAX_SECONDS",
+           "DEFAULT_MEMORY_FRACTION", "MEMORY_ENV", "SECONDS_ENV"]
+
+#: default limit of formulate's estimated CPU time, seconds
+DEFAULT_MAX_SECONDS = 60.0
+#: default memory limit as a fraction of the physical memory (a quarter: the ipm backend's
+#: setup holds about four dense copies of G)
+DEFAULT_MEMORY_FRACTION = 0.25
+MEMORY_ENV = "SDMPC_MAX_MEMORY"
+SECONDS_ENV = "SDMPC_MAX_FORMULATE_SECONDS"
+
+# fitted to benchmarks/formulate_size.py (2026-12-15, 2-core machine; see benchmarks/README.md)
+# (nonzeros within 1 %, CPU time within -30..+40 % above n = 4, memory within 20 %)
+_NNZ = (10.0, 9.17, 28.5, 3.6)         # G's nonzeros per vertex: a n^3 + b m n^2 + c n^2 + d m n
+_MEM_BASE = 3.9e6                       # bytes: CasADi's graph and work vectors at small n
+_MEM_PER_NNZ = 129.0                    # bytes per nonzero of G (graph, pattern, colouring, G)
+_CPU_PER_NNZ = 1.8e-6                   # seconds per nonzero (assembly, sparsity pattern)
+_CPU_PER_WORK = 7.7e-10                 # seconds per colour x nonzero (numeric evaluation)
+_COLOURS_PER_UNKNOWN = 0.25             # colours of G's pattern per unknown (measured 0.23-0.26)
+
+
+@dataclass(frozen=True)
+class SizeEstimate:
+    """Sizes and estimated costs of formulating one problem (see the module docstring)."""
+
+    n: int
+    m: int
+    vertices: int
+    rows: int
+    unknowns: int
+    stacked_entries: int
+    largest_block: int
+    nonzeros: int               # estimated nonzeros of G
+    memory: float               # bytes, formulate's estimated peak above the interpreter's
+    seconds: float              # formulate's estimated CPU time
+    dense_G_bytes: float        # unknowns x stacked entries x 8
+
+    @property
+    def schur_flops(self) -> float:
+        """Flops of one generic Schur complement, unknowns^2 x stacked entries."""
+        return float(self.unknowns) ** 2 * self.stacked_entries
+
+    def __str__(self) -> str:
+        return (f"n = {self.n}, m = {self.m}, {self.vertices} vertices, {self.rows} constraint rows: "
+                f"{self.unknowns} unknowns, {self.stacked_entries} stacked block entries (largest block "
+                f"{self.largest_block}), ~{self.nonzeros:.3g} nonzeros in G; formulate ~{self.seconds:.3g} s "
+                f"CPU and ~{_fmt_bytes(self.memory)}; a dense G needs {_fmt_bytes(self.dense_G_bytes)}, a "
+                f"generic Schur complement {self.schur_flops:.2g} flops per iteration")
+
+
+class ProblemTooLarge(ValueError):
+    """The size guard's estimate exceeds a limit; ``.estimate`` holds the :class:`SizeEstimate`."""
+
+    def __init__(self, message: str, estimate: SizeEstimate):
+        super().__init__(message)
+        self.estimate = estimate
+
+
+def _fmt_bytes(b: float) -> str:
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if b >= scale:
+            return f"{b / scale:.3g} {unit}"
+    return f"{b:.0f} B"
+
+
+def estimate_size(problem, *, nesting: bool = False) -> SizeEstimate:
+    """The :class:`SizeEstimate` of ``sdmpc.formulate(problem, nesting=nesting)``; no building."""
+    n, m, V, r = problem.n, problem.m, problem.n_vertices, problem.n_constraints
+    unknowns = n * (n + 1) // 2 + m * n + 2 * n * n + 1
+    sizes = [n + 1] * (1 + r) + [4 * n + m, 5 * n + m] * V + ([n] if nesting else [])
+    stacked = sum(k * k for k in sizes)
+    a, b, c, d = _NNZ
+    # per vertex the fitted products; (13a): M's triangle; (13b): M's triangle and L's row
+    nonzeros = int(V * (a * n ** 3 + b * m * n ** 2 + c * n ** 2 + d * m * n)
+                   + (1 + r) * n * (n + 1) + r * 2 * m * n + (n * n if nesting else 0))
+    colours = _COLOURS_PER_UNKNOWN * unknowns
+    seconds = _CPU_PER_NNZ * nonzeros + _CPU_PER_WORK * colours * nonzeros
+    memory = _MEM_BASE + _MEM_PER_NNZ * nonzeros
+    return SizeEstimate(n=n, m=m, vertices=V, rows=r, unknowns=unknowns, stacked_entries=stacked,
+                        largest_block=max(sizes), nonzeros=nonzeros, memory=memory, seconds=seconds,
+                        dense_G_bytes=8.0 * unknowns * stacked)
+
+
+def _physical_memory() -> float:
+    try:
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return 16e9              # not reported (e.g. Windows): assume a 16 GB machine
+
+
+def _parse_bytes(text: str, name: str) -> float:
+    t = text.strip().upper().removesuffix("B")
+    scale = 1.0
+    for suffix, s in (("K", 1e3), ("M", 1e6), ("G", 1e9), ("T", 1e12)):
+        if t.endswith(suffix):
+            t, scale = t[:-1], s
+            break
+    try:
+        v = float(t) * scale
+    except ValueError:
+        v = float("nan")
+    if not v > 0:
+        raise ValueError(f"{name} must be a positive number of bytes (suffix K, M, G or T allowed, or inf), "
+                         f"got {text!r}")
+    return v
+
+
+def _limit(value, env: str, default: float, name: str, parse) -> float:
+    if value is None:
+        text = os.environ.get(env)
+        if text is None:
+            return default
+        return parse(text, f"the environment variable {env}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not v > 0:
+        raise ValueError(f"{name} must be a positive number (or inf: no limit), got {value!r}")
+    return v
+
+
+def _parse_seconds(text: str, name: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not v > 0:
+        raise ValueError(f"{name} must be a positive number of seconds (or inf), got {text!r}")
+    return v
+
+
+def check_size(problem, *, nesting: bool = False, max_memory=None, max_seconds=None) -> SizeEstimate:
+    """Estimate the cost of formulating ``problem``; raise :class:`ProblemTooLarge` above a limit.
+
+    ``max_memory`` (bytes) and ``max_seconds`` (formulation CPU time) override the limits of the
+    module docstring; ``float("inf")`` switches one off. Returns the estimate.
+    """
+    est = estimate_size(problem, nesting=nesting)
+    mem_limit = _limit(max_memory, MEMORY_ENV, DEFAULT_MEMORY_FRACTION * _physical_memory(), "max_memory",
+                       _parse_bytes)
+    sec_limit = _limit(max_seconds, SECONDS_ENV, DEFAULT_MAX_SECONDS, "max_seconds", _parse_seconds)
+    over = []
+    if est.seconds > sec_limit:
+        over.append(f"formulation ~{est.seconds:.3g} s CPU > max_seconds = {sec_limit:g} s")
+    if est.memory > mem_limit:
+        over.append(f"formulation memory ~{_fmt_bytes(est.memory)} > max_memory = {_fmt_bytes(mem_limit)}")
+    if est.dense_G_bytes > mem_limit:
+        over.append(f"a dense G ({est.unknowns} x {est.stacked_entries} x 8 bytes, as the ipm backend's setup "
+                    f"builds) = {_fmt_bytes(est.dense_G_bytes)} > max_memory = {_fmt_bytes(mem_limit)}")
+    if over:
+        raise ProblemTooLarge(
+            f"problem too large to formulate within the limits: {'; '.join(over)}. Estimate: {est}. "
+            f"Pass max_memory= / max_seconds= to sdmpc.formulate (float('inf') for no limit) or set "
+            f"{MEMORY_ENV} / {SECONDS_ENV} to go ahead.", est)
+    return est
