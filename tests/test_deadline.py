@@ -54,6 +54,10 @@ def test_iteration_budget_from_measured_time(pendulum):
     # 4 of the ~20 cold iterations give no certified optimum: the previous gain stays
     assert r1["fallback"] and "stopped at its iteration budget of 4" in r1["fallback_reason"]
     np.testing.assert_array_equal(r1["K"], r0["K"])
+    # the stopped solve does not enter the estimate (its fixed costs over 4 iterations would
+    # lower the next budget): the next budget is the same
+    ctrl(0.8 * pendulum.x0)
+    assert ctrl.records[2]["iteration_budget"] == 4
 
 
 def test_generous_deadline_changes_nothing(pendulum):

@@ -29,9 +29,10 @@ fallback (reason "deadline: ...") when its solve ran past the deadline. How the 
 within it depends on the backend:
 
 * backends that can stop part-way (``Backend.iteration_budget``: sdmpc's ``ipm``) get an
-  iteration budget per step, ``(deadline - overhead) / (time per iteration)`` with both
-  measured on this controller's last :data:`DEADLINE_HISTORY` solves (their largest values,
-  against timing noise; at least one iteration). A solve stopped by it ends at its best
+  iteration budget per step, ``(deadline - overhead) / (time per iteration)`` (at least one
+  iteration), both the medians of this controller's last :data:`DEADLINE_HISTORY` solves that
+  ran to their end (a solve stopped after few iterations would charge its fixed costs, start
+  point and dual polish, to them, and lock the budget low). A solve stopped by it ends at its best
   iterate, which the status rule above judges: a certified feasible point that does not raise
   gamma is applied, anything else falls back with the deadline named in the reason;
 * the other backends (Clarabel, CVXOPT, SDPA, SCS, MOSEK, CVXPY, chains) are not interrupted:
@@ -44,6 +45,7 @@ as without a deadline; its record says whether it would have missed it (``deadli
 from __future__ import annotations
 
 import time
+from collections import deque
 
 import numpy as np
 
@@ -150,6 +152,9 @@ class OnlineMPC:
         self.P = None
         self.gamma = None
         self.solution = None       # the LMISolution in force
+        # (seconds per iteration, seconds outside the solver) of the last solves that ran to
+        # their end: the deadline's iteration budget
+        self._timing = deque(maxlen=DEADLINE_HISTORY)
 
     @property
     def n_fallbacks(self) -> int:
@@ -195,6 +200,9 @@ class OnlineMPC:
                        certificate_time=getattr(sol, "certificate_time", float("nan")),
                        certified=bool(cert is not None and cert.feasible), notes=sol.message)
             reason = self._reject_reason(sol, rec["certified"])
+            its = sol.iterations
+            if its and (budget is None or its < budget) and np.isfinite(sol.solve_time):
+                self._timing.append((sol.solve_time / its, sol.wall_time - sol.solve_time))
         if self.deadline is not None:
             reason = self._deadline_reason(rec, time.perf_counter() - t0, budget, reason)
 
@@ -217,25 +225,20 @@ class OnlineMPC:
     def _iteration_budget(self) -> int | None:
         """This step's iteration cap: None without a deadline, at the first step, for a backend
         that cannot be stopped, or before any solve reported its iterations."""
-        if self.deadline is None or self.solution is None or not getattr(self.solver, "iteration_budget", False):
+        if (self.deadline is None or self.solution is None or not self._timing
+                or not getattr(self.solver, "iteration_budget", False)):
             return None
-        per_iteration, overhead = [], []
-        for r in reversed(self.records):
-            if r["iterations"] and np.isfinite(r["solve_time"]) and np.isfinite(r["wall_time"]):
-                per_iteration.append(r["solve_time"] / r["iterations"])
-                overhead.append(r["wall_time"] - r["solve_time"])
-                if len(per_iteration) == DEADLINE_HISTORY:
-                    break
-        if not per_iteration:
-            return None
-        return max(1, int((self.deadline - max(overhead)) / max(per_iteration)))
+        k = len(self._timing) // 2            # medians; sorted() on <= 5 pairs is ~100x faster than np.median
+        per_iteration = sorted(t for t, _ in self._timing)[k]
+        overhead = sorted(o for _, o in self._timing)[k]
+        return max(1, int((self.deadline - overhead) / per_iteration))
 
     def _deadline_reason(self, rec, elapsed: float, budget, reason):
         """The rejection reason once the deadline is taken into account (None: apply)."""
         rec["deadline_missed"] = bool(elapsed > self.deadline)
+        stopped = budget is not None and rec["iterations"] is not None and rec["iterations"] >= budget
         if self.solution is None:
             return reason           # first step: no deadline (nothing to fall back on)
-        stopped = budget is not None and rec["iterations"] is not None and rec["iterations"] >= budget
         how = (f"stopped at its iteration budget of {budget}" if stopped
                else f"backend {self.backend} cannot be stopped part-way" if budget is None else "")
         if rec["deadline_missed"]:
