@@ -37,13 +37,16 @@ def main(argv=None):
           f"{os.getloadavg()[0]:.1f}; {time.strftime('%Y-%m-%d %H:%M')}; reference median call {step * 1e3:.2f} ms")
     deadlines = [None, 1.0, 2 * step, step, 0.5 * step, 0.25 * step]
     ctrls = [OnlineMPC(p, backend="ipm", warm_start=True, deadline=d) for d in deadlines]
+    cpu = {d: [] for d in deadlines}
     for _ in range(args.repeats):
         for c in ctrls:
             c.reset()
         for x in states:
-            for c in ctrls:
+            for d, c in zip(deadlines, ctrls):
+                c0 = time.process_time()
                 c(x)
-    print(f"{'deadline':>14s} {'call ms':>8s} {'budget':>6s} {'applied':>7s} {'fallbacks':>9s} {'missed':>6s}")
+                cpu[d].append(time.process_time() - c0)
+    print(f"{'deadline':>14s} {'call ms':>8s} {'CPU ms':>7s} {'budget':>6s} {'applied':>7s} {'fallbacks':>9s} {'missed':>6s}")
     calls = {}
     for d, c in zip(deadlines, ctrls):
         # records of the last repeat (each repeat replays the same loop); steps after the first
@@ -51,7 +54,7 @@ def main(argv=None):
         calls[d] = float(np.median([r["time"] for r in recs]))
         budgets = [r["iteration_budget"] for r in recs if r["iteration_budget"] is not None]
         label = "none" if d is None else f"{d * 1e3:.3g} ms"
-        print(f"{label:>14s} {calls[d] * 1e3:8.3f} {np.median(budgets) if budgets else float('nan'):6.0f} "
+        print(f"{label:>14s} {calls[d] * 1e3:8.3f} {np.median(cpu[d]) * 1e3:7.3f} {np.median(budgets) if budgets else float('nan'):6.0f} "
               f"{sum(r['accepted'] for r in recs):7d} {sum(r['fallback'] for r in recs):9d} "
               f"{sum(r['deadline_missed'] for r in recs):6d}")
     c = ctrls[1]
@@ -59,8 +62,10 @@ def main(argv=None):
     for _ in range(10000):
         c._iteration_budget()
     t_budget = (time.perf_counter() - t0) / 10000
-    print(f"overhead of a deadline that never binds (1 s): {(calls[1.0] / calls[None] - 1) * 100:+.1f} % of the call "
-          f"({(calls[1.0] - calls[None]) * 1e6:+.1f} us); computing the budget alone: {t_budget * 1e6:.1f} us")
+    c_none, c_one = np.median(cpu[None]), np.median(cpu[1.0])
+    print(f"overhead of a deadline that never binds (1 s): wall {(calls[1.0] / calls[None] - 1) * 100:+.1f} % of the "
+          f"call, CPU {(c_one / c_none - 1) * 100:+.1f} % ({(c_one - c_none) * 1e6:+.1f} us); computing the budget "
+          f"alone: {t_budget * 1e6:.1f} us")
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ def theorem1_cvxpy(problem: Problem, x=None, *, margin: float = DEFAULT_MARGIN, 
 
     ``variables`` maps "M", "L", "N", "eps" to the normalised CVXPY variables; after
     ``prob.solve()`` the physical values are ``||x||^2`` times theirs and ``K = L M^-1``.
-    ``x=None``: the state enters as parameters (``variables["x~"]`` = x / ||x||,
+    ``x=None``: the state enters as parameters (``variables["x"]`` = x / ||x||,
     ``variables["w"]`` = 1 / ||x||^2; DPP, so CVXPY compiles the problem once), set by
     :func:`set_state` before each solve — how a user re-solves for a new state.
     ``scale_delta``: the exact congruence of :func:`sdmpc.formulation.lmi.build_lmis` (rows and
@@ -43,7 +43,7 @@ def theorem1_cvxpy(problem: Problem, x=None, *, margin: float = DEFAULT_MARGIN, 
         raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
     n, m = problem.n, problem.m
     if x is None:
-        xt, w = cp.Parameter((n, 1), name="x~"), cp.Parameter(nonneg=True, name="w")
+        xt, w = cp.Parameter((n, 1)), cp.Parameter(nonneg=True)
     else:
         xt, w = _normalised(as_state(x, n))
     M = cp.Variable((n, n), symmetric=True)
@@ -81,7 +81,7 @@ def theorem1_cvxpy(problem: Problem, x=None, *, margin: float = DEFAULT_MARGIN, 
             cons.append(-0.5 * (F + F.T) - margin * np.eye(k) >> 0)
     variables = {"M": M, "L": L, "N": N, "eps": eps}
     if x is None:
-        variables.update({"x~": xt, "w": w})
+        variables.update(x=xt, w=w)
     return cp.Problem(cp.Minimize(eps), cons), variables
 
 
@@ -94,7 +94,7 @@ def _normalised(x):
 
 def set_state(variables: dict, x) -> float:
     """Set the state parameters of ``theorem1_cvxpy(problem, None)``; returns s = ||x||."""
-    xt = variables["x~"]
+    xt = variables["x"]
     x = as_state(x, xt.shape[0])
     xt.value, variables["w"].value = _normalised(x)
     return float(np.linalg.norm(x))

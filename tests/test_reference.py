@@ -69,3 +69,24 @@ def test_reference_model_bad_input(cstr):
         theorem1_cvxpy(cstr.problem, [0.0, 0.0])
     with pytest.raises(ValueError, match="x"):
         theorem1_cvxpy(cstr.problem, [0.1, 2.0, 3.0])
+
+
+def test_parametric_state_matches_constant_state(cstr):
+    """theorem1_cvxpy(p) (the state as DPP parameters, compiled once) gives the constant model's
+    optimum at each state it is set to (same solver and settings: equal to solver accuracy)."""
+    from sdmpc.reference import set_state
+
+    p = cstr.problem
+    prob, v = theorem1_cvxpy(p)
+    assert prob.is_dpp()
+    opts = {k: val for k, val in CLARABEL_DEFAULTS.items() if k != "verbose"}
+    for x in (np.array(k) for k in PINNED):
+        s = set_state(v, x)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            prob.solve(solver="CLARABEL", **opts)
+        ref, vr = _solve(p, x)
+        assert abs(float(v["eps"].value) - float(vr["eps"].value)) <= 1e-6 * float(vr["eps"].value)
+        assert abs(float(v["eps"].value) * s * s - PINNED[tuple(x)]) <= 1e-6 * PINNED[tuple(x)]
+    with pytest.raises(ValueError, match="x must be non-zero"):
+        set_state(v, np.zeros(2))
