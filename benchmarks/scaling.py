@@ -11,7 +11,7 @@ random states of that norm are solved.
 Sweeps (m = 2): n in {2, 4, 8, 12, 16, 20} with 2 vertices, and vertices in {2, 4, 6, 8} with
 n = 8. Per point and method, in a child process with a time budget (``--budget`` seconds per
 cell, ``--ipm-budget`` for the ipm rows; a cell over budget is killed and reported as skipped, or partial when at least one
-solve ended, and the larger points of that method in the same sweep are then not run):
+solve ended, and the larger points of that method (no fewer states and vertices) are then not run):
 
 * every sdmpc backend (``Backend.solve``: solve + numpy certificate + gain, solver data set up
   once): ``sdmpc.formulate`` and ``setup`` times, the median step, iterations, status; the ipm
@@ -251,15 +251,17 @@ def default_methods():
 def run_sweeps(methods, budget, ipm_budget):
     sweeps = {"n": [(n, 2) for n in STATES_N], "vertices": [(N_FOR_VERTICES, v) for v in VERTICES]}
     results, cache = {}, {}
+    over = {m: [] for m in methods}       # points where a method ran over its budget
     for sweep, points in sweeps.items():
         for method in methods:
-            over = None
             for n, nv in points:
                 key = (method, n, nv)
-                if over is not None:
-                    r = {"skipped": f"not run: a smaller point was over budget ({over})"}
-                elif key in cache:
+                smaller = [(n0, v0) for n0, v0 in over[method] if n0 <= n and v0 <= nv and (n0, v0) != (n, nv)]
+                if key in cache:
                     r = cache[key]
+                elif smaller:
+                    r = {"skipped": f"not run: a smaller point was over budget (n={smaller[0][0]}, "
+                                    f"vertices={smaller[0][1]})"}
                 else:
                     r = cache[key] = run_cell(n, nv, method, ipm_budget if method.startswith("ipm") else budget)
                     tag = r.get("skipped") or (f"step {_fmt(r['step'])} s (CPU {_fmt(r['cpu'])} s), "
@@ -267,11 +269,13 @@ def run_sweeps(methods, budget, ipm_budget):
                     print(f"  [{time.strftime('%H:%M:%S')}] {method:18s} n={n:2d} vertices={nv}: {tag}", flush=True)
                 results[(sweep, method, n, nv)] = r
                 if "skipped" in r or "partial" in r["status"]:
-                    over = over or f"n={n}, vertices={nv}"
+                    over[method].append((n, nv))
     return sweeps, results
 
 
 def report(sweeps, results, methods, plot_path):
+    from sdmpc.formulation import estimate_size
+
     ipm_rows = [m for m in methods if m.startswith("ipm")]
     ref_ipm = ipm_rows[0] if ipm_rows else None
     others = [m for m in methods if not m.startswith("ipm") and m != CVXPY]
@@ -281,8 +285,8 @@ def report(sweeps, results, methods, plot_path):
         print(f"{'n':>3s} {'vert':>4s} {'unknowns':>8s} {'kmax':>4s}  " + "  ".join(f"{m:>22s}" for m in methods))
         for n, nv in points:
             rs = [results[(sweep, m, n, nv)] for m in methods]
-            nvars = max(r.get("n_vars", -1) for r in rs)
-            kmax = max(r.get("kmax", -1) for r in rs)
+            est = estimate_size(random_problem(n, nv)[0])       # the sizes also where nothing ran
+            nvars, kmax = est.unknowns, est.largest_block
             cells = []
             for r in rs:
                 if "skipped" in r:
@@ -353,17 +357,19 @@ def report(sweeps, results, methods, plot_path):
             if not ok:
                 continue
             size = [pt[0] if sweep == "n" else pt[1] for pt, _ in ok]
-            ax.loglog(size, [r["step"] for _, r in ok], marker="o", color=colors[m], label=f"{m} step")
-            fails = [(s, r["step"]) for s, (_, r) in zip(size, ok) if r["status"] != "optimal"]
+            ax.loglog(size, [r["cpu"] for _, r in ok], marker="o", color=colors[m], label=f"{m} step CPU")
+            ax.loglog(size, [r["step"] for _, r in ok], ls=":", lw=0.8, color=colors[m])
+            fails = [(s, r["cpu"]) for s, (_, r) in zip(size, ok) if r["status"] != "optimal"]
             if fails:
                 ax.loglog(*zip(*fails), ls="none", marker="x", ms=10, color=colors[m])
         if ref_ipm:
             ok = [(pt, results[(sweep, ref_ipm) + pt]) for pt in points if "skipped" not in results[(sweep, ref_ipm) + pt]]
             size = [pt[0] if sweep == "n" else pt[1] for pt, _ in ok]
-            ax.loglog(size, [r["form"] + r["setup"] for _, r in ok], ls=":", color="k", label=f"formulate + {ref_ipm} setup")
+            ax.loglog(size, [r["form"] + r["setup"] for _, r in ok], ls="--", color="k",
+                      label=f"formulate + {ref_ipm} setup (wall)")
         ax.set_xlabel("number of states n (2 vertices)" if sweep == "n" else f"number of vertices (n = {N_FOR_VERTICES})")
         ax.set_ylabel("time [s]")
-        ax.set_title(f"on-line step vs {sweep} (x: not certified optimal)")
+        ax.set_title(f"on-line step vs {sweep}: CPU (wall dotted; x: not certified optimal)", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
@@ -401,6 +407,8 @@ def contention(n=N_FOR_VERTICES):
                 if hog is not None:
                     hog.terminate()        # the busy process we started, by its handle
                     hog.wait()
+            if out.returncode != 0:
+                raise RuntimeError(f"contention child failed: {out.stderr.strip()[-500:]}")
             med, lo, hi = (float(v) for v in out.stdout.split()[-3:])
             rows[(threads, busy)] = med
             print(f"{threads:>10s} {'one busy process' if busy else 'none':>24s} {med:9.4f} {lo:8.4f}-{hi:8.4f}  "
