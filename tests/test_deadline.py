@@ -27,7 +27,7 @@ def test_missed_deadline_keeps_previous_gain(pendulum):
     tr = _loop(p, ctrl, pendulum.x0)
     first, later = ctrl.records[0], ctrl.records[1:]
     # first step: no deadline (nothing to fall back on), solved to the end, applied
-    assert first["accepted"] and first["status"] == "optimal" and first["iteration_budget"] is None
+    assert first["accepted"] and first["certified"] and first["iteration_budget"] is None
     assert first["deadline_missed"] and first["deadline"] == 1e-9
     for r in later:
         assert r["fallback"] and r["iteration_budget"] == 1 and r["iterations"] == 1
@@ -79,7 +79,7 @@ def test_backend_without_time_limit_discards_late_result(pendulum):
     r0, r1 = ctrl.records
     assert r0["accepted"] and r0["deadline_missed"]
     # solved to the end and certified, but too late: not applied
-    assert r1["iteration_budget"] is None and r1["status"] == "optimal" and r1["fallback"]
+    assert r1["iteration_budget"] is None and r1["certified"] and r1["fallback"]
     assert "backend clarabel cannot be stopped part-way" in r1["fallback_reason"]
     assert "came too late" in r1["fallback_reason"]
     np.testing.assert_array_equal(r1["K"], r0["K"])
@@ -97,7 +97,8 @@ def test_ipm_per_solve_iteration_cap(pendulum):
     sol = solver.solve(pendulum.x0, max_iter=3)
     assert sol.iterations == 3 and sol.solver_status == "max iterations"
     full = solver.solve(pendulum.x0)
-    assert full.status == "optimal" and full.iterations > 3       # the cap was for one call only
+    # the cap was for one call only: the next solve runs to the solver's own optimum
+    assert full.solver_status == "optimal" and full.iterations > 3 and full.certificate.feasible
     for bad in (0, 2.5, True):
         with pytest.raises(ValueError, match="max_iter must be an integer >= 1"):
             solver.solve(pendulum.x0, max_iter=bad)
