@@ -208,7 +208,7 @@ def test_compiled_linear_algebra():
     """The kernel's own small dense routines against numpy: eigen-decomposition, extreme
     eigenvalues and the NT scaling (Ti S Ti^T = Ti^-T Z Ti^-1 = diag(lam)), on well and badly
     conditioned matrices of the sizes the CSTR uses."""
-    from sdmpc.backends import ipm_ as m
+    from sdmpc.backends.ipm import linalg as m
 
     rng = np.random.default_rng(3)
     for k in (1, 3, 10, 12):
@@ -217,12 +217,12 @@ def test_compiled_linear_algebra():
             spread = 10.0 ** rng.uniform(-10 if trial % 2 else -2, 2, k)
             A = X @ np.diag(spread) @ X.T
             V, d, e = np.zeros((k, k)), np.zeros(k), np.zeros(k)
-            m._eig(A, V, d, e, k)
+            m.eig(A, V, d, e, k)
             scale = np.abs(A).max()
             assert np.abs(A @ V - V * d).max() <= 1e-13 * scale
             assert np.abs(V.T @ V - np.eye(k)).max() <= 1e-13
             ref = np.linalg.eigvalsh(A)
-            lo, hi = m._eig_bounds(A, np.zeros((k, k)), d, e, np.zeros(k), np.zeros(k), k)
+            lo, hi = m.eig_bounds(A, np.zeros((k, k)), d, e, np.zeros(k), np.zeros(k), k)
             assert abs(lo - ref[0]) <= 1e-11 * scale and abs(hi - ref[-1]) <= 1e-11 * scale
             # NT scaling of (S, Z) = (A + tiny I, B): relative accuracy in the small eigenvalues
             Y = rng.standard_normal((k, k))
@@ -231,7 +231,7 @@ def test_compiled_linear_algebra():
             L1, L2 = np.linalg.cholesky(S), np.linalg.cholesky(Z)
             lam, Ti = np.zeros(k), np.zeros((k, k))
             W = [np.zeros((k, k)) for _ in range(4)]
-            assert m._nt(L1, L2, k, lam, Ti, *W, np.zeros(k), np.zeros(k)) >= 0
+            assert m.nt(L1, L2, k, lam, Ti, *W, np.zeros(k), np.zeros(k)) >= 0
             Tinv = np.linalg.inv(Ti)
             np.testing.assert_allclose(Ti @ S @ Ti.T, np.diag(lam), rtol=0, atol=1e-9 * lam.max())
             np.testing.assert_allclose(Tinv.T @ Z @ Tinv, np.diag(lam), rtol=0, atol=1e-9 * lam.max())
@@ -242,7 +242,7 @@ def test_compiled_linear_algebra():
 def test_compiled_block_products():
     """The kernel's svec storage and congruences against numpy: svec keeps inner products and
     inverts exactly, A X A^T and c A A^T match, and the identity-multiple test is exact."""
-    from sdmpc.backends import ipm_ as m
+    from sdmpc.backends.ipm import linalg as m
 
     rng = np.random.default_rng(7)
     sizes = [3, 10, 12, 1]
@@ -258,23 +258,23 @@ def test_compiled_block_products():
 
     (_, X), (_, Y) = stacked_sym(), stacked_sym()
     sx, sy = np.zeros(so), np.zeros(so)
-    m._svec(blk, X, sx)
-    m._svec(blk, Y, sy)
+    m.svec(blk, X, sx)
+    m.svec(blk, Y, sy)
     assert abs(sx @ sy - X @ Y) <= 1e-12 * np.abs(X).sum() * np.abs(Y).max()
     back = np.zeros(o)
-    m._smat(blk, sx, back)
+    m.smat(blk, sx, back)
     np.testing.assert_allclose(back, X, rtol=0, atol=1e-14 * np.abs(X).max())
     for k in (1, 3, 12):
         A = rng.standard_normal((k, k))
         S = (lambda Q: Q + Q.T)(rng.standard_normal((k, k)))
         out, tmp = np.zeros((k, k)), np.zeros((k, k))
-        m._congruence(A, S, out, tmp, k)
+        m.congruence(A, S, out, tmp, k)
         np.testing.assert_allclose(out, A @ S @ A.T, rtol=0, atol=1e-12 * np.abs(A @ S @ A.T).max())
         assert np.array_equal(out, out.T)
-        m._gram(A, -2.5, out, k)
+        m.gram(A, -2.5, out, k)
         np.testing.assert_allclose(out, -2.5 * A @ A.T, rtol=0, atol=1e-12 * np.abs(A @ A.T).max())
-        assert m._multiple_of_identity(-3.0 * np.eye(k), k) == (True, -3.0)
+        assert m.multiple_of_identity(-3.0 * np.eye(k), k) == (True, -3.0)
         if k > 1:
             E = -3.0 * np.eye(k)
             E[0, k - 1] = 1e-300
-            assert m._multiple_of_identity(E, k)[0] is False
+            assert m.multiple_of_identity(E, k)[0] is False

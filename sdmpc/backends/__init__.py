@@ -22,7 +22,7 @@ _REGISTRY = {
     "sdpa": ("sdpa_", "SdpaBackend"),
     "cvxpy": ("cvxpy_", "CvxpyBackend"),
     "mosek": ("mosek_", "MosekBackend"),
-    "ipm": ("ipm_", "IpmBackend"),
+    "ipm": ("ipm", "IpmBackend"),
 }
 
 

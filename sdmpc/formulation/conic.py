@@ -7,6 +7,11 @@ problem; for a new state only ``theta`` and therefore ``h`` change.
 
 Backends translate the stacked full-matrix representation into their own cone format
 (triangles, scalings) with the sparse operators of :func:`svec_operator`.
+
+The form also carries the blocks' *terms* (:class:`sdmpc.formulation.lmi.BlockTerms`): G
+written as sums of ``E X F^T + (E X F^T)^T`` in the matrix variables, which structure-exploiting
+backends use. :func:`formulate` checks that the terms reproduce CasADi's G
+(:func:`check_terms`); the relaxed form (no rows (13b)) is a row slice of the full one.
 """
 from __future__ import annotations
 
@@ -19,7 +24,11 @@ import scipy.sparse as sp
 from ..problem import Problem
 from .lmi import DEFAULT_MARGIN, build_lmis
 
-__all__ = ["ConicForm", "Block", "formulate", "svec_operator"]
+__all__ = ["ConicForm", "Block", "formulate", "svec_operator", "terms_jacobian"]
+
+#: largest difference between CasADi's blocks and the terms' G y accepted, relative to |G| |y|:
+#: both compute the same products in a different order
+TERMS_TOL = 1e-12
 
 
 @dataclass(frozen=True)
@@ -70,6 +79,8 @@ class ConicForm:
     relaxed: "ConicForm | None" = None
     #: positions of ``relaxed``'s stacked entries inside this form's stack
     relaxed_index: np.ndarray | None = None
+    #: BlockTerms of every block (same order as ``blocks``), or None for a hand-made program
+    terms: tuple | None = None
     _groups: list = field(default_factory=list, repr=False)
     _tril: tuple = field(default=(), repr=False)
     _GT: object = field(default=None, repr=False)
@@ -195,9 +206,15 @@ class ConicForm:
 
 def conic_from_blocks(problem: Problem, parts, y: ca.SX, theta: ca.SX, c: np.ndarray, *,
                       var_slices: dict, theta_slices: dict, margin: float, scale_delta: bool,
-                      nesting: bool) -> ConicForm:
+                      nesting: bool, terms=None) -> ConicForm:
     """Vectorise symbolic PSD blocks ``parts`` = [(name, kind, S)] and extract their affine
-    coefficients in (y, theta) with CasADi Jacobians: the one place a ConicForm is made."""
+    coefficients in (y, theta): the one place a ConicForm is made.
+
+    Without ``terms``, G is CasADi's Jacobian. With them (one BlockTerms per block), G is
+    built from the terms (:func:`terms_jacobian`; CasADi's symbolic Jacobian in y is the
+    slowest step of formulating: 7 s at n = 20) and checked against CasADi's blocks
+    evaluated at random points (:func:`_check_terms_against`): a wrong term fails there.
+    """
     vecs, blocks, offset = [], [], 0
     for name, kind, S in parts:
         k = S.shape[0]
@@ -206,28 +223,117 @@ def conic_from_blocks(problem: Problem, parts, y: ca.SX, theta: ca.SX, c: np.nda
         offset += k * k
     g = ca.vertcat(*vecs)
     # the blocks are affine in (y, theta): the Jacobians are constant, checked here
-    Jy = ca.jacobian(g, y)
     Jt = ca.jacobian(g, theta)
-    if ca.depends_on(Jy, ca.vertcat(y, theta)) or ca.depends_on(Jt, ca.vertcat(y, theta)):
+    if ca.depends_on(Jt, ca.vertcat(y, theta)):
         raise RuntimeError("internal error: LMI blocks are not affine in (y, theta)")
-    f = ca.Function("conic", [y, theta], [g, Jy, Jt])
-    g0, Gd, Hd = f(np.zeros(y.shape[0]), np.zeros(theta.shape[0]))
+    if terms is None:
+        Jy = ca.jacobian(g, y)
+        if ca.depends_on(Jy, ca.vertcat(y, theta)):
+            raise RuntimeError("internal error: LMI blocks are not affine in (y, theta)")
+        f = ca.Function("conic", [y, theta], [g, Jy, Jt])
+        g0, Gd, Hd = f(np.zeros(y.shape[0]), np.zeros(theta.shape[0]))
+        G = _to_csc(Gd)
+    else:
+        f = ca.Function("conic", [y, theta], [g, Jt])
+        g0, Hd = f(np.zeros(y.shape[0]), np.zeros(theta.shape[0]))
+        G = terms_jacobian(blocks, terms, var_slices, problem.n, y.shape[0]).tocsc()
+        _check_terms_against(ca.Function("blocks", [y, theta], [g]), G, np.array(g0.full()).ravel())
     return ConicForm(
-        problem=problem, c=np.asarray(c, dtype=float), G=_to_csc(Gd), h0=np.array(g0.full()).ravel(),
+        problem=problem, c=np.asarray(c, dtype=float), G=G, h0=np.array(g0.full()).ravel(),
         H=_to_csc(Hd), blocks=tuple(blocks), var_slices=var_slices, theta_slices=theta_slices,
         margin=margin, scale_delta=scale_delta, nesting=nesting,
+        terms=None if terms is None else tuple(terms),
     )
 
 
-def _extract(problem: Problem, margin: float, scale_delta: bool, nesting: bool,
-             constraint_rows: bool) -> ConicForm:
+def _check_terms_against(g_fun, G, g0, samples=3):
+    """Raise unless ``g(y, 0) - g(0, 0) = G y`` at random y: a map that is linear in y and equals
+    G y at a random point equals it everywhere (with probability one); a nonlinear or wrong
+    block fails. Rounding is allowed relative to |G| |y| entrywise (:data:`TERMS_TOL`)."""
+    rng = np.random.default_rng(0)
+    nt = g_fun.size1_in(1)
+    absG = abs(G)
+    for _ in range(samples):
+        yr = rng.standard_normal(G.shape[1])
+        gy = np.array(g_fun(yr, np.zeros(nt)).full()).ravel() - g0
+        err = float(np.max(np.abs(gy - G @ yr), initial=0.0))
+        scale = max(1.0, float(np.max(absG @ np.abs(yr), initial=0.0)))
+        if not err <= TERMS_TOL * scale:
+            raise RuntimeError(f"internal error: the LMI terms do not reproduce the blocks' Jacobian "
+                               f"(difference {err:.3g} at a random point, scale {scale:.3g})")
+
+
+def _extract(problem: Problem, margin: float, scale_delta: bool, nesting: bool) -> ConicForm:
     sym = build_lmis(problem, margin=margin, scale_delta=scale_delta, nesting=nesting,
-                     constraint_rows=constraint_rows)
+                     constraint_rows=True)
     c = np.zeros(sym.y.shape[0])
     c[sym.var_slices["eps"]] = 1.0
     return conic_from_blocks(problem, sym.blocks, sym.y, sym.theta, c, var_slices=sym.var_slices,
                              theta_slices=sym.theta_slices, margin=margin, scale_delta=scale_delta,
-                             nesting=nesting)
+                             nesting=nesting, terms=sym.terms)
+
+
+def _rows_of(form: ConicForm, keep) -> np.ndarray:
+    return np.concatenate([np.arange(b.offset, b.offset + b.size ** 2) for b in keep])
+
+
+def _without_rows_13b(form: ConicForm) -> ConicForm:
+    """The same form without its blocks (13b): a row slice of G, h0 and H (no new extraction)."""
+    keep_idx = [i for i, b in enumerate(form.blocks) if b.kind != "13b"]
+    keep = [form.blocks[i] for i in keep_idx]
+    rows = _rows_of(form, keep)
+    blocks, offset = [], 0
+    for b in keep:
+        blocks.append(Block(name=b.name, kind=b.kind, size=b.size, offset=offset))
+        offset += b.size * b.size
+    return ConicForm(
+        problem=form.problem, c=form.c.copy(), G=form.G.tocsr()[rows].tocsc(), h0=form.h0[rows].copy(),
+        H=form.H.tocsr()[rows].tocsc(), blocks=tuple(blocks), var_slices=form.var_slices,
+        theta_slices=form.theta_slices, margin=form.margin, scale_delta=form.scale_delta,
+        nesting=form.nesting, terms=None if form.terms is None else tuple(form.terms[i] for i in keep_idx),
+    )
+
+
+def _full_to_y(var_slices: dict, var: str, n: int, ny: int) -> sp.csr_matrix:
+    """Map from vec(X) (column-major; eps: the scalar) to the decision vector's entries of X."""
+    sl = var_slices[var]
+    if var == "M":
+        b, a = np.divmod(np.arange(n * n), n)             # full index a + b n -> (a, b)
+        i, j = np.minimum(a, b), np.maximum(a, b)
+        cols = sl.start + j * (j + 1) // 2 + i             # upper triangle column by column
+        return sp.csr_matrix((np.ones(n * n), (np.arange(n * n), cols)), shape=(n * n, ny))
+    size = sl.stop - sl.start
+    return sp.csr_matrix((np.ones(size), (np.arange(size), np.arange(sl.start, sl.stop))), shape=(size, ny))
+
+
+def terms_jacobian(blocks, terms, var_slices: dict, n: int, n_vars: int) -> sp.csr_matrix:
+    """G built from the blocks' terms (stacked column-major blocks x decision vector):
+    d vec(E X F^T + F X^T E^T) / d vec(X) = F (x) E + (E (x) F) K, K the commutation of vec(X)."""
+    maps = {v: _full_to_y(var_slices, v, n, n_vars) for v in var_slices}
+    rows = []
+    for b, bt in zip(blocks, terms):
+        if bt.size != b.size:
+            raise RuntimeError(f"internal error: terms of size {bt.size} for block {b.name} of size {b.size}")
+        parts = [sp.csr_matrix((b.size * b.size, n_vars))]
+        for t in bt.terms:
+            if t.var == "eps":        # X = eps I_r
+                col = (t.E @ t.F.T + t.F @ t.E.T).ravel(order="F")
+                parts.append(sp.csr_matrix(col[:, None]) @ maps["eps"])
+                continue
+            E, F = sp.csr_matrix(t.E), sp.csr_matrix(t.F)
+            p, q = t.E.shape[1], t.F.shape[1]
+            a, bb = np.arange(p)[:, None], np.arange(q)[None, :]
+            perm = np.empty(p * q, dtype=np.int64)
+            perm[(a + bb * p).ravel()] = (bb + a * q).ravel()    # vec(X) index -> vec(X^T) index
+            J = sp.kron(F, E, format="csc") + sp.kron(E, F, format="csc")[:, perm]
+            parts.append(J.tocsr() @ maps[t.var])
+        Gb = parts[0]
+        for P in parts[1:]:
+            Gb = Gb + P
+        rows.append(Gb)
+    G = sp.vstack(rows, format="csr")
+    G.eliminate_zeros()
+    return G
 
 
 def formulate(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta: bool = True,
@@ -249,13 +355,10 @@ def formulate(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta: 
         raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
     if not (np.isfinite(margin) and margin >= 0):
         raise ValueError(f"margin must be a finite number >= 0, got {margin!r}")
-    form = _extract(problem, margin, scale_delta, nesting, constraint_rows=True)
+    form = _extract(problem, margin, scale_delta, nesting)
     if problem.n_constraints:
-        relaxed = _extract(problem, margin, scale_delta, nesting, constraint_rows=False)
-        keep = [b for b in form.blocks if b.kind != "13b"]
-        assert [b.name for b in keep] == [b.name for b in relaxed.blocks]
-        form.relaxed = relaxed
-        form.relaxed_index = np.concatenate([np.arange(b.offset, b.offset + b.size ** 2) for b in keep])
+        form.relaxed = _without_rows_13b(form)
+        form.relaxed_index = _rows_of(form, [b for b in form.blocks if b.kind != "13b"])
     return form
 
 

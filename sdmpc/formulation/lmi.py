@@ -12,6 +12,13 @@ Optional exact congruence (``scale_delta``): the rows/columns of (13c), (13d) th
 -delta_max M are scaled by delta_max^-1/2, i.e. T = diag(I_2n, delta^-1/2 I_n, I_n, I_m[, delta^-1/2 I_n]).
 T^T F T < 0 iff F < 0, so the feasible set in (M, L, N, eps) is unchanged; only the
 numerical scaling the solver sees (and the meaning of the margin) changes.
+
+Beside every symbolic block, :func:`build_lmis` emits its *terms* (:class:`BlockTerms`): the
+block's dependence on the decision variables as a sum ``sum_t E_t X_t F_t^T + (E_t X_t F_t^T)^T``
+with constant dense E_t, F_t and X_t one of M, L, N, or ``eps I_r``. CasADi does not keep this
+structure; an interior point needs it to form its Schur complement from small products
+(:mod:`sdmpc.backends.ipm`). :func:`sdmpc.formulation.formulate` checks that the terms reproduce
+the Jacobian CasADi extracts.
 """
 from __future__ import annotations
 
@@ -22,7 +29,7 @@ import numpy as np
 
 from ..problem import Problem
 
-__all__ = ["SymbolicLMIs", "build_lmis", "DEFAULT_MARGIN"]
+__all__ = ["SymbolicLMIs", "build_lmis", "DEFAULT_MARGIN", "Term", "BlockTerms", "VARIABLES"]
 
 #: Strict LMIs (13c), (13d) (and the nesting M_{i-1} > M_i of Algorithm 1) are imposed as
 #: ``S >= margin * I`` in the normalised coordinates. The optimum lies on this boundary, so the
@@ -33,6 +40,75 @@ __all__ = ["SymbolicLMIs", "build_lmis", "DEFAULT_MARGIN"]
 DEFAULT_MARGIN = 1e-9
 
 
+#: the matrix variables a term can carry, in the order of the decision vector
+VARIABLES = ("M", "L", "N", "eps")
+
+
+@dataclass(frozen=True)
+class Term:
+    """``E X F^T + (E X F^T)^T`` for the variable ``var`` (X = M, L, N, or eps I_r for "eps")."""
+
+    var: str
+    E: np.ndarray            # k x rows(X)
+    F: np.ndarray            # k x cols(X)
+
+
+@dataclass(frozen=True)
+class BlockTerms:
+    """A k x k block's linear part in the decision variables: the sum of its ``terms``."""
+
+    size: int
+    terms: tuple
+
+
+class _TermCollector:
+    """Terms of one block partitioned into block rows of the given sizes.
+
+    ``off(i, j, var, A, B)``: block (i, j) holds A X B^T (and (j, i) its transpose);
+    ``diag(i, var, A, B)``: block (i, i) holds A X B^T + (A X B^T)^T. Terms that share the
+    variable and one factor are merged (their other factors add), which keeps the number of
+    term pairs of the Schur complement small.
+    """
+
+    def __init__(self, sizes):
+        self.starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self.k = int(self.starts[-1])
+        self.terms = []
+
+    def _place(self, i, A):
+        A = np.atleast_2d(np.asarray(A, dtype=float))
+        out = np.zeros((self.k, A.shape[1]))
+        out[self.starts[i]:self.starts[i + 1]] = A
+        return out
+
+    def off(self, i, j, var, A, B):
+        self._add(var, self._place(i, A), self._place(j, B))
+
+    def diag(self, i, var, A, B):
+        self._add(var, self._place(i, A), self._place(i, B))
+
+    def _add(self, var, E, F):
+        for t, (v, E2, F2) in enumerate(self.terms):
+            if v != var or E2.shape != E.shape or F2.shape != F.shape:
+                continue
+            if np.array_equal(F2, F):
+                self.terms[t] = (v, E2 + E, F2)
+                return
+            if np.array_equal(E2, E):
+                self.terms[t] = (v, E2, F2 + F)
+                return
+        self.terms.append((var, E, F))
+
+    def diag_eps(self, parts):
+        """Diagonal blocks (i, C_i) holding eps C_i (C_i symmetric): one term eps I_r."""
+        E = np.hstack([self._place(i, 0.5 * np.asarray(C, dtype=float)) for i, C in parts])
+        F = np.hstack([self._place(i, np.eye(np.shape(C)[0])) for i, C in parts])
+        self.terms.append(("eps", E, F))
+
+    def result(self, sign=1.0) -> BlockTerms:
+        return BlockTerms(size=self.k, terms=tuple(Term(v, sign * E, F) for v, E, F in self.terms))
+
+
 @dataclass
 class SymbolicLMIs:
     """Symbolic blocks of Theorem 1 for one problem (CasADi SX)."""
@@ -40,6 +116,7 @@ class SymbolicLMIs:
     y: ca.SX                 # decision vector: svec-like upper triangle of M, vec(L), vec(N), eps
     theta: ca.SX             # parameter vector: x~ (n), w (1), [vec(M_prev / s^2) (n*n)]
     blocks: list             # list of (name, kind, SX matrix S) with S >= 0 required
+    terms: list              # BlockTerms of every block, in the order of ``blocks``
     var_slices: dict         # name -> slice into y
     theta_slices: dict       # name -> slice into theta
     n: int
@@ -101,9 +178,16 @@ def build_lmis(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta:
     dU = dmax * r          # coefficient of U^T (and N) after the congruence
     dM = dmax * r * r      # coefficient of M in the scaled diagonal block
 
-    blocks = []
+    blocks, terms = [], []
+    In, Im, I2n = np.eye(n), np.eye(m), np.eye(2 * n)
+    nE1 = np.vstack([In, np.zeros((n, n))])          # numeric [I; 0], [0; I], [I; -I]
+    nE2 = np.vstack([np.zeros((n, n)), In])
+    nEd = np.vstack([In, -In])
     # (13a): [[1, x^T], [x, M]] >= 0
     blocks.append(("13a", "13a", ca.blockcat([[ca.SX(1), x_t.T], [x_t, M]])))
+    col = _TermCollector([1, n])
+    col.diag(1, "M", 0.5 * In, In)
+    terms.append(col.result())
     # (13b): [[w, c M + d L], [*, M]] >= 0 for every constraint row j
     if constraint_rows:
         for j in range(problem.n_constraints):
@@ -111,6 +195,11 @@ def build_lmis(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta:
             dj = ca.DM(problem.D[j : j + 1, :])
             z = cj @ M + dj @ L
             blocks.append((f"13b[{j}]", "13b", ca.blockcat([[w, z], [z.T, M]])))
+            col = _TermCollector([1, n])
+            col.off(0, 1, "M", problem.C[j:j + 1, :], In)
+            col.off(0, 1, "L", problem.D[j:j + 1, :], In)
+            col.diag(1, "M", 0.5 * In, In)
+            terms.append(col.result())
     for l in range(problem.n_vertices):
         Al = ca.DM(problem.A[l])
         Bl = ca.DM(problem.B[l])
@@ -136,8 +225,33 @@ def build_lmis(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta:
         kc, kd = Fc.shape[0], Fd.shape[0]
         blocks.append((f"13c[{l}]", "13c", -Fc - margin * ca.DM.eye(kc)))
         blocks.append((f"13d[{l}]", "13d", -Fd - margin * ca.DM.eye(kd)))
+        # the same two blocks as terms: U = A M E1^T + B L E2^T, V = sym(E1 U) - sym(N Ed^T)
+        # - Ed M Ed^T, W = sym(Ed U); rows [2n | n | n | m (| n)]
+        A_l, B_l = problem.A[l], problem.B[l]
+        for kind, sizes in (("13c", [2 * n, n, n, m]), ("13d", [2 * n, n, n, m, n])):
+            col = _TermCollector(sizes)
+            col.diag(0, "M", nE1 @ A_l, nE1)
+            col.diag(0, "L", nE1 @ B_l, nE2)
+            col.diag(0, "N", I2n, -nEd)
+            col.diag(0, "M", -0.5 * nEd, nEd)
+            if kind == "13c":
+                col.diag(0, "M", dmax * nEd @ A_l, nE1)
+                col.diag(0, "L", dmax * nEd @ B_l, nE2)
+            col.off(1, 0, "M", dU * A_l, nE1)
+            col.off(1, 0, "L", dU * B_l, nE2)
+            col.off(2, 0, "M", In, nE1)
+            col.off(3, 0, "L", Im, nE2)
+            col.diag(1, "M", -0.5 * dM * In, In)
+            if kind == "13d":
+                col.off(0, 4, "N", I2n, dU * In)
+                col.diag(4, "M", -0.5 * dM * In, In)
+            col.diag_eps([(2, -Qi), (3, -Ri)])
+            terms.append(col.result(sign=-1.0))
     if nesting:
         Mp = ca.reshape(Mprev, n, n)
         blocks.append(("nest", "nest", Mp - M - margin * ca.DM.eye(n)))
-    return SymbolicLMIs(y=y, theta=theta, blocks=blocks, var_slices=var_slices,
+        col = _TermCollector([n])
+        col.diag(0, "M", -0.5 * In, In)
+        terms.append(col.result())
+    return SymbolicLMIs(y=y, theta=theta, blocks=blocks, terms=terms, var_slices=var_slices,
                         theta_slices=theta_slices, n=n, m=m)

@@ -1,0 +1,194 @@
+"""sdmpc's own primal-dual interior-point method for block-diagonal SDPs with LMI structure.
+
+The problem is the ConicForm as it stands, ``min c^T y  s.t.  S = h + G y >= 0`` (every block
+PSD), with the dual ``max -<h, Z>  s.t.  G^T vec(Z) = c, Z >= 0``. The whole solve (start
+point, iterations, stopping) is one numba-compiled call (:func:`.kernel.hsd`); Python
+prepares the data once per form (:mod:`.data`) and turns the result into a RawResult. The
+method:
+
+* the **homogeneous self-dual embedding** (as CVXOPT's ``conelp``; variables y, S, Z, tau,
+  kappa): any interior start works, and an infeasible problem ends with ``kappa/tau`` large and
+  a Farkas certificate ``Z`` that :func:`sdmpc.formulation.check_farkas` verifies;
+* the **Nesterov-Todd scaling** per block from the Cholesky factors of S and Z and the SVD of
+  ``Lz^T Ls`` (:func:`.linalg.nt`), updated multiplicatively in the scaled space;
+* the **Schur complement** ``H_ij = <F_i, W F_j W>`` either from the blocks' terms
+  ``E X F^T + (E X F^T)^T`` (``schur="structured"``, the default: a few small products per
+  term pair and block, :func:`.schur.structured_schur`) or from the vectorised G
+  (``schur="dense"``, the reference); the Newton systems apply the scaled operators as
+  congruences around the sparse G (no (unknowns x block entries) matrix is stored);
+* **Mehrotra's predictor-corrector** with exact step lengths, the primal step from the
+  linearised equation, and **warm starts** (``warm_start=True``) from a well-centred iterate
+  of the previous solve; the relaxed form's first solve starts from the full form's last point.
+
+The returned dual is the method's own (no polishing); sdmpc's certificate decides the status
+as for every backend, never this module's word. BLAS runs single-threaded during a solve by
+default (``threads``), so that the step does not slow down when other processes share the
+cores. The kernel compiles once per environment (numba's on-disk cache); the first solver
+set up in a process loads (or compiles) it, timed apart as ``compile_time``, never as a setup
+or solve time. :func:`profile_iteration` is the public profiling hook (time per iteration
+and per section on a real iterate). benchmarks/README.md has the measurements.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ...solution import RawResult
+from ..base import Backend
+from . import kernel
+from .data import DEFAULTS, KernelData, prepare
+from .profile import profile_iteration
+
+__all__ = ["IpmBackend", "DEFAULTS", "profile_iteration", "load_kernel"]
+
+
+def load_kernel(data: KernelData) -> float:
+    """Seconds spent compiling or loading the kernel for this process (0 if already done)."""
+    if getattr(kernel.hsd, "signatures", None):
+        return 0.0
+    t0 = time.perf_counter()
+    ipar = data.ipar.copy()
+    ipar[0] = 1                      # one iteration on a zero right-hand side, own workspace
+    mode, y0, Z0 = warm_mode(data, None)
+    args = list(kernel_args(data, np.zeros(_stack_size(data)), y0, Z0, mode, ipar=ipar))
+    args[16] = np.zeros(data.ws.size)
+    kernel.hsd(*args)
+    return time.perf_counter() - t0
+
+
+def _stack_size(data: KernelData) -> int:
+    return int(data.Gs[0].size - 1)
+
+
+def kernel_args(data: KernelData, hi, y0, Z0, mode, ipar=None, hist=None):
+    """The argument tuple of :func:`.kernel.hsd` for ``data`` (also used by the profiling hook)."""
+    ipar = data.ipar if ipar is None else ipar
+    if hist is None:
+        hist = np.full((int(ipar[0]) + 1, 13), np.nan)
+    return (data.blk, data.nu, data.Gs, data.GTs, data.dense, data.struct, data.c, hi, data.L0, data.d0,
+            y0, Z0, mode, data.fpar, ipar, hist, data.ws, data.seg)
+
+
+def warm_mode(data: KernelData, warm):
+    """(mode, y0, Z0) of the kernel for a warm point (y, Z) or None."""
+    n, N = data.c.size, _stack_size(data)
+    mode, y0, Z0 = 0, np.zeros(n), np.zeros(N)
+    if warm is not None:
+        yw, Zw = warm
+        if yw is not None and np.shape(yw) == (n,) and np.all(np.isfinite(yw)):
+            mode, y0 = 2, np.ascontiguousarray(yw, dtype=float)
+            if Zw is not None and np.shape(Zw) == (N,) and np.all(np.isfinite(Zw)):
+                mode, Z0 = 1, np.ascontiguousarray(Zw, dtype=float)
+    return mode, y0, Z0
+
+
+class IpmBackend(Backend):
+    """Primal-dual interior point (self-dual embedding, NT direction, Mehrotra), compiled."""
+
+    name = "ipm"
+    modules = ("numba",)
+
+    def __init__(self, form, **options):
+        self.compile_time = 0.0
+        self._threads = None
+        super().__init__(form, **options)
+        # the kernel is loaded (or compiled) outside setup_time and every solve's time
+        self.compile_time = load_kernel(self._data)
+        threads = self._data.opts["threads"]
+        if threads is not None and (self._data.uses_blas or (self._data_relaxed is not None
+                                                             and self._data_relaxed.uses_blas)):
+            from threadpoolctl import ThreadpoolController
+
+            import scipy.linalg.cython_blas  # noqa: F401  (numba's BLAS: loaded before the controller looks)
+            self._threads = (ThreadpoolController(), threads)
+
+    # ------------------------------------------------------------------ setup
+    def _prepare(self, form, options):
+        return prepare(form, options)
+
+    @property
+    def schur(self) -> str:
+        """The Schur complement this solver forms: "structured" or "dense"."""
+        return self._data.schur
+
+    def reset(self):
+        """Forget the warm-start points: the next solve starts cold."""
+        self._last.clear()
+
+    # ------------------------------------------------------------------ solve
+    def _run(self, data, form, h):
+        # With warm starts, the first solve of the relaxed form (no rows (13b), used once the
+        # state is small) starts from the full form's last solution: the same unknowns, and the
+        # dual restricted to the remaining blocks.
+        if (self.warm_start and self._data_relaxed is not None and data is self._data_relaxed
+                and id(data) not in self._last):
+            full = self._last.get(id(self._data))
+            if full is not None and full[1] is not None:
+                self._last[id(data)] = (full[0], np.asarray(full[1])[self.form.relaxed_index])
+        raw = super()._run(data, form, h)
+        point = raw.info.pop("warm_point", None)
+        if point is not None and id(data) in self._last:
+            self._last[id(data)] = point
+        return raw
+
+    def _solve(self, data, h, warm):
+        t0 = time.perf_counter()
+        if self._threads is not None and data.uses_blas:
+            controller, threads = self._threads
+            with controller.limit(limits=threads, user_api="blas"):
+                raw = solve_hsd(data, np.asarray(h, dtype=float), warm)
+        else:
+            raw = solve_hsd(data, np.asarray(h, dtype=float), warm)
+        raw.solve_time = time.perf_counter() - t0
+        return raw
+
+
+def solve_hsd(data: KernelData, h, warm) -> RawResult:
+    """Run the compiled embedding and turn its output into a RawResult."""
+    hi = np.ascontiguousarray(h, dtype=float)
+    mode, y0, Z0 = warm_mode(data, warm)
+    args = kernel_args(data, hi, y0, Z0, mode)
+    hist = args[15]
+    (code, it, y, Zi, tau, kappa, hz, yb, Zb, taub, pres, dres, relgap, has_warm, yw, Zw) = kernel.hsd(*args)
+    status = kernel.STATUS[code]
+    info = {"warm": mode > 0, "schur": data.schur}
+    if data.opts["verbose"]:
+        for j in range(it + 1):
+            p = hist[j]
+            print(f"{j:3d} pcost={p[0]:.9g} pres={p[1]:.2e} dres={p[2]:.2e} relgap={p[3]:.2e} "
+                  f"compl={p[4]:.2e} tau={p[5]:.2e} kappa={p[6]:.2e}"
+                  + (f"  a_aff={p[7]:.3f} sigma={p[8]:.2e} alpha={p[9]:.3f} rot={p[10]:.0f} "
+                     f"eigmin={p[11]:.0f} halv={p[12]:.0f}" if np.isfinite(p[9]) else ""))
+    if code == kernel.NOTINTERIOR:
+        return RawResult(None, None, "failed", status, 0, info=info)
+    info.update(iterations=it, pres=pres, dres=dres, relgap=relgap, final_tau=tau, final_kappa=kappa)
+    if code == kernel.PINF:
+        return RawResult(y=None, Z=Zi / (-hz), outcome="infeasible", solver_status=status, iterations=it,
+                         info=info)
+    if code == kernel.DINF:
+        return RawResult(y=None, Z=None, outcome="failed", solver_status=status, iterations=it, info=info)
+    outcome = "solved" if code == kernel.OPTIMAL else "inaccurate"
+    Z = least_norm_dual(data, Zb / taub)
+    if has_warm:
+        info["warm_point"] = (yw.copy(), Zw.copy())
+    return RawResult(y=yb / taub, Z=Z, outcome=outcome, solver_status=status, iterations=it, info=info)
+
+
+def least_norm_dual(data: KernelData, Z):
+    """Z - G (G^T G)^-1 (G^T Z - c): the least-norm correction onto G^T Z = c.
+
+    The embedding leaves a dual residual of ~1e-6 relative on the CSTR (its Z entries are
+    ~1e5, rounding in the dual updates), above the certificate's TOL_DUAL; the correction is
+    of that size, so Z stays PSD to rounding and the certificate, which recomputes
+    everything, judges the result. (A backend-independent dual repair in the certificate
+    makes this redundant; then it goes.)
+    """
+    from scipy.linalg import solve_triangular
+
+    GT = data.GT
+    r = (GT @ Z - data.c) / data.d0
+    u = solve_triangular(data.L0, r, lower=True, check_finite=False)
+    u = solve_triangular(data.L0, u, lower=True, trans="T", check_finite=False) / data.d0
+    return Z - GT.T @ u
+

@@ -1,0 +1,71 @@
+"""The one workspace layout of the kernel: named segments of a single float array.
+
+:func:`segments` lists every segment with its shape for a problem's sizes; :func:`build`
+turns that into the offset table ``seg`` the compiled kernel reads (:func:`seg1`,
+:func:`seg2`), and :func:`views` gives the same segments as named numpy views (the profiling
+hook reads a real iterate from them). Segment indices are module constants, so the kernel and
+Python agree by construction.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .linalg import JIT
+
+# segment indices (order of SEGMENTS)
+WF, WV, H, LM, LAM, LAM_NEW, VN, VBIG, BM, YBUF, TFULL, WPHI, PSI = range(13)
+SEGMENTS = ("Wf", "wv", "H", "Lm", "lam", "lam_new", "vn", "vN", "Bm", "ybuf", "Tfull", "wphi", "psi")
+#: rows of the n-vectors and N-vectors segments, and their names (kernel.hsd unpacks them so)
+VN_NAMES = "dm y yb yw GtZ rd cmg v tmpn u dy dy2 r1".split()
+VBIG_NAMES = ("RiT Ri Ri_new eye S Z Zb Zw rp hh rph lam2 inv_lsum inv_sqrt D Dr Sh Zh Sh2 Zh2 rc r2 r2h "
+              "dZ tN").split()
+N_VN, N_VBIG = len(VN_NAMES), len(VBIG_NAMES)
+
+
+def segments(n, N, nu, kmax, Ns, nfull, rmax, dense):
+    """[(name, shape)] in SEGMENTS order. n unknowns, N stacked entries, nu = sum of block
+    sizes, kmax the largest block, Ns the svec length, nfull the full coordinates of the
+    terms, rmax the widest Phi; ``dense``: the reference Schur complement's B (else the
+    structured path's buffers)."""
+    return [
+        ("Wf", (8, kmax * kmax)), ("wv", (4, kmax)), ("H", (n, n)), ("Lm", (n, n)),
+        ("lam", (nu,)), ("lam_new", (nu,)), ("vn", (N_VN, n)), ("vN", (N_VBIG, N)),
+        ("Bm", (n, Ns) if dense else (0, 0)), ("ybuf", (n * kmax * kmax,) if dense else (0,)),
+        ("Tfull", (0, 0) if dense else (nfull, nfull)), ("wphi", (0,) if dense else (kmax * rmax,)),
+        ("psi", (0,) if dense else (rmax * rmax,)),
+    ]
+
+
+def build(segs):
+    """(offset table seg: rows (offset, size), total length)."""
+    seg = np.zeros((len(segs), 2), dtype=np.int64)
+    o = 0
+    for i, (name, shape) in enumerate(segs):
+        assert name == SEGMENTS[i]
+        size = int(np.prod(shape))
+        seg[i] = (o, size)
+        o += size
+    return seg, o
+
+
+def views(ws, seg, segs):
+    """{name: view into ws}, plus the rows of vn and vN by their names."""
+    out = {name: ws[seg[i, 0]:seg[i, 0] + seg[i, 1]].reshape(shape) for i, (name, shape) in enumerate(segs)}
+    out.update(zip(VN_NAMES, out["vn"]))
+    out.update(zip(VBIG_NAMES, out["vN"]))
+    return out
+
+
+@njit(**JIT)
+def seg1(ws, seg, i):
+    """Segment i as a flat view."""
+    return ws[seg[i, 0]:seg[i, 0] + seg[i, 1]]
+
+
+@njit(**JIT)
+def seg2(ws, seg, i, rows):
+    """Segment i as a (rows, size / rows) view."""
+    size = seg[i, 1]
+    cols = size // rows if rows > 0 else 0
+    return ws[seg[i, 0]:seg[i, 0] + size].reshape((rows, cols))

@@ -1,0 +1,125 @@
+"""The public profiling hook of the ipm backend: where one iteration's time goes.
+
+The compiled kernel has no profiler. :func:`profile_iteration` times whole solves stopped
+after 1 and after ``iteration`` + 1 iterations (their difference is the cost of an iteration)
+and then, on the iterate the solve stopped at (left in the workspace), each section of an
+iteration alone: the compiled section functions are called from Python with the kernel's own
+workspace views (:mod:`.layout`), each the minimum of ``repeats`` calls (a few microseconds of
+Python call overhead each are included).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def _best(f, repeats):
+    f()
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def profile_iteration(solver, x, *, iteration: int = 3, repeats: int = 10, warm=None) -> dict:
+    """Time one iteration of ``solver`` (an ipm backend) on the full form at state ``x``.
+
+    ``warm``: the (y, Z) point to start from (default: cold). Returns a dict with ``start``
+    (seconds before the first iteration), ``per_iteration`` (from whole solves stopped after
+    1 and ``iteration`` + 1 iterations), ``sections`` ({name: seconds} on iteration
+    ``iteration``), ``schur``, ``n_vars``, ``largest_block`` and ``iterations_to_optimal``
+    (a full solve from the same start).
+    """
+    from . import kernel, layout
+    from . import kernel_args, warm_mode
+    from .schur import dense_schur, factor, structured_schur, transpose_scaling
+    from .linalg import cho_solve, identity_multiples, spmv
+
+    if not hasattr(solver, "_data") or solver.name != "ipm":
+        raise ValueError("solver must be an ipm backend (sdmpc.backends.get('ipm').setup(form))")
+    if not (isinstance(iteration, int) and iteration >= 1):
+        raise ValueError(f"iteration must be an integer >= 1, got {iteration!r}")
+    form, data = solver.form, solver._data
+    theta, _ = form.theta(solver._check_state(x))
+    hi = np.ascontiguousarray(form.rhs(theta))
+    mode, y0, Z0 = warm_mode(data, warm)
+
+    def run(max_iter):
+        ipar = data.ipar.copy()
+        ipar[0] = max_iter
+        args = kernel_args(data, hi, y0, Z0, mode, ipar=ipar)
+        return lambda: kernel.hsd(*args)
+
+    full = run(int(data.opts["max_iter"]))()
+    t1 = _best(run(1), repeats)
+    tj = _best(run(iteration + 1), repeats)
+    per_it = (tj - t1) / iteration
+    out = run(iteration)()                       # the workspace now holds iterate `iteration`
+    tau, kappa = out[4], out[5]
+    w = layout.views(data.ws, data.seg, data.segs)
+    blk, n = data.blk, data.c.size
+    Wf, wv = w["Wf"], w["wv"]
+    act, cnt = np.empty(n, dtype=np.int64), np.zeros(3, dtype=np.int64)
+    sec = {}
+    transpose_scaling(blk, w["Ri"], w["RiT"])
+    if data.schur == "dense":
+        fptr, fa, fc, fv = data.dense
+        sec["Schur complement: form H (dense)"] = _best(lambda: dense_schur(
+            blk, fptr, fa, fc, fv, w["Ri"], w["RiT"], w["ybuf"], act, w["Bm"], w["H"]), repeats)
+    else:
+        tt, tptr, bphi, phi, phit, ymap = data.struct
+        sec["Schur complement: form H (structured)"] = _best(lambda: structured_schur(
+            blk, tt, tptr, bphi, phi, phit, ymap, w["Ri"], w["RiT"], Wf, w["wphi"], w["psi"], w["Tfull"],
+            w["H"]), repeats)
+    sec["Schur complement: Cholesky"] = _best(lambda: factor(w["H"], w["Lm"], w["dm"]), repeats)
+    hiso = np.empty(len(blk))
+    identity_multiples(blk, hi, hiso)
+    args_sc = (blk, w["Ri"], w["lam"], hi, hiso, w["rp"], w["hh"], w["rph"], w["lam2"], w["inv_lsum"],
+               w["inv_sqrt"], Wf, wv)
+    sec["scaled h and residual"] = _best(lambda: kernel.scaled(*args_sc), repeats)
+    c = data.c
+
+    def rhs_g():
+        kernel.scale_blocks(blk, w["RiT"], w["hh"], w["tN"], Wf)
+        spmv(data.GTs, w["tN"], w["cmg"])
+        w["tmpn"][:] = w["cmg"] + c
+        w["cmg"][:] = c - w["cmg"]
+        cho_solve(w["Lm"], w["dm"], w["tmpn"], w["v"], n)
+
+    sec["g = G^T (W h W) and H^-1 g"] = _best(rhs_g, repeats)
+    den = w["cmg"] @ w["v"] + w["hh"] @ w["hh"] + kappa / tau
+    w["r1"][:] = -w["rd"]
+    w["r2h"][:] = -w["rph"]
+    w["rc"][:] = -w["lam2"]
+
+    def lin():
+        return kernel.lin_solve(blk, data.Gs, data.GTs, w["Ri"], w["RiT"], w["Lm"], w["dm"], w["hh"], w["cmg"],
+                                w["v"], den, w["inv_lsum"], tau, kappa, w["r1"], w["r2h"], 0.0, w["rc"],
+                                -tau * kappa, w["D"], w["Dr"], w["tN"], w["tmpn"], w["u"], w["dy"], w["Sh"],
+                                w["Zh"], Wf)
+
+    sec["Newton solves (2 per iteration)"] = 2 * _best(lin, repeats)
+    dtau, dkap = lin()
+    step = data.opts["step"]
+    sec["step lengths (2 per iteration)"] = sum(_best(lambda: kernel.step_length(
+        blk, w["Sh"], w["Zh"], w["inv_sqrt"], dtau, dkap, tau, kappa, cap, Wf, wv, cnt), repeats)
+        for cap in (1.0, 1.0 / step))
+    a = kernel.step_length(blk, w["Sh"], w["Zh"], w["inv_sqrt"], dtau, dkap, tau, kappa, 1.0, Wf, wv, cnt)
+    rc_saved = w["rc"].copy()
+    sec["second-order term"] = _best(lambda: kernel.second_order(blk, w["Sh"], w["Zh"], w["rc"], Wf), repeats)
+    w["rc"][:] = rc_saved
+    sec["NT scaling update (per block Cholesky, eig, Jacobi)"] = _best(lambda: kernel.update_scaling(
+        blk, min(1.0, step * a), w["lam"], w["Sh"], w["Zh"], w["Ri"], w["lam_new"], w["Ri_new"], Wf, wv, cnt),
+        repeats)
+
+    def update():
+        spmv(data.Gs, w["dy"], w["rp"])
+        kernel.scale_blocks(blk, w["RiT"], w["Zh"], w["dZ"], Wf)
+
+    sec["step update (G dy, dZ = R^-T Zhat R^-1)"] = _best(update, repeats)
+    return {"schur": data.schur, "n_vars": n, "largest_block": int(blk[:, 0].max()),
+            "iterations_to_optimal": int(full[1]), "status": kernel.STATUS[full[0]],
+            "start": t1 - per_it, "per_iteration": per_it, "sections": sec, "iteration": iteration}
