@@ -25,7 +25,7 @@ from .problem import Problem, as_state
 __all__ = ["theorem1_cvxpy"]
 
 
-def theorem1_cvxpy(problem: Problem, x, *, margin: float = DEFAULT_MARGIN, scale_delta: bool = True):
+def theorem1_cvxpy(problem: Problem, x=None, *, margin: float = DEFAULT_MARGIN, scale_delta: bool = True):
     """The CVXPY problem of Theorem 1 at state ``x``; returns ``(prob, variables)``.
 
     ``variables`` maps "M", "L", "N", "eps" to the normalised CVXPY variables; after
@@ -33,17 +33,23 @@ def theorem1_cvxpy(problem: Problem, x, *, margin: float = DEFAULT_MARGIN, scale
     ``scale_delta``: the exact congruence of :func:`sdmpc.formulation.lmi.build_lmis` (rows and
     columns carrying -delta_max M scaled by delta_max^-1/2; same feasible set, better scaled;
     without it Clarabel fails on the CSTR at x0).
+    ``x=None``: the state enters as CVXPY parameters (DPP: compiled once, re-solved per state),
+    ``variables["x"]`` (n x 1, the normalised state x / ||x||) and ``variables["w"]``
+    (1 / ||x||^2), to be set before each solve.
     """
     import cvxpy as cp
 
     if not isinstance(problem, Problem):
         raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
-    x = as_state(x, problem.n)
-    s = float(np.linalg.norm(x))
-    if s == 0.0:
-        raise ValueError("x must be non-zero")
     n, m = problem.n, problem.m
-    xt, w = (x / s).reshape(n, 1), 1.0 / (s * s)
+    if x is None:
+        xt, w = cp.Parameter((n, 1)), cp.Parameter(nonneg=True)
+    else:
+        x = as_state(x, problem.n)
+        s = float(np.linalg.norm(x))
+        if s == 0.0:
+            raise ValueError("x must be non-zero")
+        xt, w = (x / s).reshape(n, 1), 1.0 / (s * s)
     M = cp.Variable((n, n), symmetric=True)
     L = cp.Variable((m, n))
     N = cp.Variable((2 * n, n))
@@ -77,4 +83,7 @@ def theorem1_cvxpy(problem: Problem, x, *, margin: float = DEFAULT_MARGIN, scale
         for F in (Fc, Fd):
             k = F.shape[0]
             cons.append(-0.5 * (F + F.T) - margin * np.eye(k) >> 0)
-    return cp.Problem(cp.Minimize(eps), cons), {"M": M, "L": L, "N": N, "eps": eps}
+    variables = {"M": M, "L": L, "N": N, "eps": eps}
+    if x is None:
+        variables.update(x=xt, w=w)
+    return cp.Problem(cp.Minimize(eps), cons), variables

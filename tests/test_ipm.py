@@ -278,3 +278,167 @@ def test_compiled_block_products():
             E = -3.0 * np.eye(k)
             E[0, k - 1] = 1e-300
             assert m.multiple_of_identity(E, k)[0] is False
+
+
+# ---------------------------------------------------------------- the structured Schur complement
+#: eps at the CSTR's x0 by the compiled ipm of main at commit 3b4f7db (dense Schur complement,
+#: certified "optimal", 2079.3076223628664); clarabel (2079.30771) and cvxopt (2079.30770) of
+#: tests/test_regression_eps.py agree with it to 4e-8. The rewrite must stay within 1e-8.
+CSTR_IPM_EPS_X0 = 2079.3076223628664
+
+
+def random_unstable_problem(n, seed=0, m=2):
+    """A small random open-loop unstable two-vertex problem (spectral abscissa 0.3, |u| <= 5)."""
+    rng = np.random.default_rng([seed, n])
+    R = rng.standard_normal((n, n)) / np.sqrt(n)
+    A0 = R + (0.3 - np.max(np.linalg.eigvals(R).real)) * np.eye(n)
+    E = rng.standard_normal((n, n))
+    E *= 0.1 * np.linalg.norm(A0, 2) / np.linalg.norm(E, 2)
+    p = sdmpc.Problem(A=[A0 + E, A0 - E], B=rng.standard_normal((n, m)), Q=np.eye(n), R=0.1 * np.eye(m),
+                      delta_max=0.1, u_max=5.0 * np.ones(m))
+    x = rng.standard_normal(n)
+    return p, 0.1 * x / np.linalg.norm(x)
+
+
+@pytest.mark.parametrize("schur", ["structured", "dense"])
+def test_cstr_eps_matches_the_previous_kernel(cstr_form, cstr, schur):
+    sol = sdmpc.backends.get("ipm").setup(cstr_form, schur=schur).solve(cstr.x0)
+    assert sol.status == "optimal", sol.notes
+    assert abs(sol.eps - CSTR_IPM_EPS_X0) <= 1e-8 * CSTR_IPM_EPS_X0, sol.eps
+
+
+def test_terms_reproduce_casadi_jacobian(cstr):
+    """The terms of every block give CasADi's Jacobian entry by entry (formulate checks them at
+    random points only): the CSTR with and without nesting and the congruence, and a random n = 3."""
+    from sdmpc.formulation.conic import conic_from_blocks, terms_jacobian
+    from sdmpc.formulation.lmi import build_lmis
+
+    cases = [(cstr.problem, {}), (cstr.problem, {"nesting": True}),
+             (cstr.problem, {"scale_delta": False, "margin": 0.0}), (random_unstable_problem(3)[0], {"nesting": True})]
+    for problem, kw in cases:
+        sym = build_lmis(problem, **kw)
+        ref = conic_from_blocks(problem, sym.blocks, sym.y, sym.theta, np.zeros(sym.y.shape[0]),
+                                var_slices=sym.var_slices, theta_slices=sym.theta_slices, margin=0.0,
+                                scale_delta=True, nesting=False)
+        G = terms_jacobian(ref.blocks, sym.terms, sym.var_slices, problem.n, sym.y.shape[0])
+        assert abs(G - ref.G).max() <= 1e-13 * max(1.0, abs(ref.G).max()), kw
+        form = sdmpc.formulate(problem, **kw)
+        assert abs(form.G - ref.G).max() <= 1e-13 * max(1.0, abs(ref.G).max())
+        np.testing.assert_array_equal(form.h0, ref.h0)
+
+
+def test_wrong_terms_are_refused_at_formulate_time(cstr):
+    from sdmpc.formulation.conic import conic_from_blocks
+    from sdmpc.formulation.lmi import BlockTerms, Term, build_lmis
+
+    sym = build_lmis(cstr.problem)
+    bad = list(sym.terms)
+    t0 = bad[3].terms[0]
+    bad[3] = BlockTerms(bad[3].size, (Term(t0.var, 1.001 * t0.E, t0.F),) + bad[3].terms[1:])
+    with pytest.raises(RuntimeError, match="do not reproduce"):
+        conic_from_blocks(cstr.problem, sym.blocks, sym.y, sym.theta, np.zeros(sym.y.shape[0]),
+                          var_slices=sym.var_slices, theta_slices=sym.theta_slices, margin=0.0,
+                          scale_delta=True, nesting=False, terms=bad)
+
+
+def test_relaxed_form_is_a_row_slice(cstr_form):
+    r, idx = cstr_form.relaxed, cstr_form.relaxed_index
+    assert [b.name for b in r.blocks] == [b.name for b in cstr_form.blocks if b.kind != "13b"]
+    assert abs(r.G - cstr_form.G.tocsr()[idx]).max() == 0
+    np.testing.assert_array_equal(r.h0, cstr_form.h0[idx])
+    assert abs(r.H - cstr_form.H.tocsr()[idx]).max() == 0
+    assert len(r.terms) == len(r.blocks)
+
+
+@pytest.mark.parametrize("case", ["cstr", "cstr-nesting", "random4"])
+def test_structured_schur_equals_dense(cstr, case):
+    """H = [<F_i, W F_j W>] from the terms equals the dense reference at random NT scalings."""
+    from sdmpc.backends.ipm import layout, schur
+    from sdmpc.backends.ipm.data import prepare
+
+    problem = random_unstable_problem(4)[0] if case == "random4" else cstr.problem
+    form = sdmpc.formulate(problem, nesting=case == "cstr-nesting")
+    st, de = prepare(form, {"schur": "structured"}), prepare(form, {"schur": "dense"})
+    rng = np.random.default_rng(5)
+    Ri = np.zeros(form.stack_size)
+    for b in form.blocks:
+        k = b.size
+        Ri[b.span] = (np.eye(k) + 0.5 * rng.standard_normal((k, k))).ravel()
+    out = {}
+    for d in (st, de):
+        w = layout.views(d.ws, d.seg, d.segs)
+        w["Ri"][:] = Ri
+        schur.transpose_scaling(d.blk, w["Ri"], w["RiT"])
+        if d.schur == "dense":
+            fptr, fa, fc, fv = d.dense
+            schur.dense_schur(d.blk, fptr, fa, fc, fv, w["Ri"], w["RiT"], w["ybuf"],
+                              np.empty(form.n_vars, dtype=np.int64), w["Bm"], w["H"])
+        else:
+            schur.structured_schur(d.blk, *d.struct, w["Ri"], w["RiT"], w["Wf"], w["wphi"], w["psi"],
+                                   w["Tfull"], w["H"])
+        out[d.schur] = w["H"].copy()
+    H, ref = out["structured"], out["dense"]
+    assert np.abs(H - ref).max() <= 1e-11 * np.abs(ref).max()
+    np.testing.assert_array_equal(H, H.T)
+
+
+def test_random_problem_agrees_across_schur_paths_and_cvxopt():
+    """A random unstable n = 4 problem: structured and dense ipm and cvxopt, all certified, eps
+    equal to 1e-6 relative (the issue's agreement target)."""
+    p, x = random_unstable_problem(4)
+    form = sdmpc.formulate(p)
+    sols = {name: sdmpc.backends.get(b).setup(form, **o).solve(x)
+            for name, b, o in (("structured", "ipm", {}), ("dense", "ipm", {"schur": "dense"}),
+                               ("cvxopt", "cvxopt", {}))}
+    for name, sol in sols.items():
+        assert sol.status == "optimal", (name, sol.notes)
+    ref = sols["cvxopt"].eps
+    for name in ("structured", "dense"):
+        assert abs(sols[name].eps - ref) <= 1e-6 * ref, (name, sols[name].eps, ref)
+
+
+def test_blocked_cholesky():
+    from sdmpc.backends.ipm.linalg import CHOL_PANEL, chol_inplace
+
+    rng = np.random.default_rng(2)
+    n = 2 * CHOL_PANEL + 17
+    X = rng.standard_normal((n, n))
+    A = X @ X.T + n * np.eye(n)
+    L = A.copy()
+    assert chol_inplace(L, n)
+    np.testing.assert_allclose(L, np.linalg.cholesky(A), rtol=0, atol=1e-12 * np.abs(A).max())
+    B = A.copy()
+    B[n - 1, n - 1] = -1.0            # not positive definite: reported, not raised
+    assert not chol_inplace(B, n)
+
+
+def test_schur_and_threads_options(cstr_form):
+    ipm = sdmpc.backends.get("ipm")
+    assert ipm.setup(cstr_form).schur == "structured"
+    assert ipm.setup(cstr_form, schur="dense").schur == "dense"
+    assert ipm.setup(tiny_form()).schur == "dense"        # a hand-made program has no terms
+    with pytest.raises(ValueError, match="schur must be one of"):
+        ipm.setup(cstr_form, schur="fast")
+    with pytest.raises(ValueError, match="threads must be an integer >= 1 or None"):
+        ipm.setup(cstr_form, threads=0)
+
+
+def test_reset_forgets_the_warm_start(cstr_form, cstr):
+    solver = sdmpc.backends.get("ipm").setup(cstr_form, warm_start=True)
+    solver.solve(cstr.x0)
+    h = cstr_form.rhs(cstr_form.theta(cstr.x0)[0])
+    assert solver.solve_conic(h).info["warm"] is True
+    solver.reset()
+    assert solver.solve_conic(h).info["warm"] is False
+
+
+def test_profiling_hook(cstr_form, cstr):
+    from sdmpc.backends.ipm import profile_iteration
+
+    solver = sdmpc.backends.get("ipm").setup(cstr_form)
+    pr = profile_iteration(solver, cstr.x0, iteration=2, repeats=2)
+    assert pr["iterations_to_optimal"] > pr["iteration"]      # the profiled iterate is a real one
+    assert pr["schur"] == "structured" and pr["n_vars"] == cstr_form.n_vars
+    assert pr["per_iteration"] > 0 and all(t > 0 for t in pr["sections"].values())
+    with pytest.raises(ValueError, match="ipm backend"):
+        profile_iteration(sdmpc.backends.get("clarabel").setup(cstr_form), cstr.x0)

@@ -22,8 +22,9 @@ DEFAULTS = {
     "max_iter": 60,          # iteration cap (cold CSTR solves need ~30); an iteration budget
     "tol_feas": 1e-11,       # primal residual ||S - h - G y||_inf, relative (tight: OfflineMPC's
                              # x^T M^-1 x <= 1 + 1e-6 check amplifies it by ||M^-1 x||^2 ~ 1e4)
-    "tol_dual": 1e-7,        # dual residual ||G^T Z - c||_inf, relative (the certificate's
-                             # TOL_DUAL is 1e-6: the returned dual must pass it as it is)
+    "tol_dual": 1e-5,        # dual residual ||G^T Z - c||_inf, relative, before the least-norm
+                             # correction (the embedding's dual residual stalls near 1e-6 on the
+                             # CSTR: rounding in Z ~ 1e5)
     "tol_gap": 1e-8,         # relative duality gap |c^T y + <h, Z>|
     "tol_compl": 1e-7,       # relative complementarity <S, Z>
     "tol_infeas": 1e-8,      # ||G^T Z||_inf / -<h, Z> for a Farkas certificate (check_farkas
@@ -66,7 +67,7 @@ class KernelData:
     GT: sp.csr_matrix        # G^T for Python (the least-norm dual correction)
     dense: tuple             # per (block b, unknown i) the nonzeros (fa, fc) with values fv of
                              # F_i on block b, from fptr[b n + i]: the dense Schur complement
-    struct: tuple            # (tt, tptr, bphi, phi, phit, ymap): the structured one
+    struct: tuple            # (tt, tptr, bphi, cptr, prow, pval, ymap): the structured one
     c: np.ndarray
     L0: np.ndarray           # Jacobi-scaled Cholesky factor of G^T G (cold start)
     d0: np.ndarray
@@ -179,7 +180,7 @@ def structured_data(form):
     ymap[n * n + m * n:nfull - 1] = np.arange(vs["N"].start, vs["N"].stop)
     ymap[nfull - 1] = vs["eps"].start
     tt, tptr, bphi, phis = [], [0], [], []
-    po = 0
+    c0 = 0
     for bt in form.terms:
         terms = sorted(bt.terms, key=lambda t: t.var == "eps")     # eps last (schur._fill_pair)
         cols, r = [], 0
@@ -189,16 +190,23 @@ def structured_data(form):
             cols += [t.E, t.F]
             r += p + q
         Phi = np.hstack(cols) if cols else np.zeros((bt.size, 0))
-        phis.append(Phi)
-        bphi.append((po, r))
-        po += Phi.size
+        phis.append(sp.csc_matrix(Phi))
+        bphi.append((c0, r))
+        c0 += r
         tptr.append(len(tt))
-    phi = np.concatenate([P.ravel() for P in phis])
-    phit = np.concatenate([P.T.ravel() for P in phis])
+    # the blocks' Phi side by side in one CSC structure (blocks differ in their row count)
+    ptr, rows, vals, nz = [], [], [], 0
+    for P in phis:
+        P.sort_indices()
+        ptr.append(P.indptr[:-1] + nz)
+        rows.append(P.indices)
+        vals.append(P.data)
+        nz += P.nnz
+    ptr.append([nz])
     rmax = max(r for _, r in bphi)
     as_i = lambda v: np.ascontiguousarray(v, dtype=np.int64)   # noqa: E731
-    struct = (as_i(tt).reshape(-1, 6), as_i(tptr), as_i(bphi).reshape(-1, 2), np.ascontiguousarray(phi),
-              np.ascontiguousarray(phit), ymap)
+    struct = (as_i(tt).reshape(-1, 6), as_i(tptr), as_i(bphi).reshape(-1, 2), as_i(np.concatenate(ptr)),
+              as_i(np.concatenate(rows)), np.ascontiguousarray(np.concatenate(vals), dtype=float), ymap)
     return struct, nfull, rmax
 
 
@@ -224,7 +232,8 @@ def prepare(form, options) -> KernelData:
     if dense:
         dense_arrays = _dense_data(G, blocks, n)
         struct = (np.zeros((0, 6), dtype=np.int64), np.zeros(len(blocks) + 1, dtype=np.int64),
-                  np.zeros((len(blocks), 2), dtype=np.int64), empty_f, empty_f, empty_i)
+                  np.zeros((len(blocks), 2), dtype=np.int64), np.zeros(1, dtype=np.int64), empty_i, empty_f,
+                  empty_i)
         nfull, rmax = 0, 0
     else:
         dense_arrays = (np.zeros(len(blocks) * n + 1, dtype=np.int64), empty_i, empty_i, empty_f)

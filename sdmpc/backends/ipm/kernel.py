@@ -258,9 +258,9 @@ def schur_and_factor(mode, blk, dense, struct, Ri, RiT, ws, seg, act, H, Lm, dm,
         dense_schur(blk, fptr, fa, fc, fv, Ri, RiT, L.seg1(ws, seg, L.YBUF),
                     act, L.seg2(ws, seg, L.BM, n), H)
     else:
-        tt, tptr, bphi, phi, phit, ymap = struct
+        tt, tptr, bphi, cptr, prow, pval, ymap = struct
         nf = ymap.size
-        structured_schur(blk, tt, tptr, bphi, phi, phit, ymap, Ri, RiT, Wf, L.seg1(ws, seg, L.WPHI),
+        structured_schur(blk, tt, tptr, bphi, cptr, prow, pval, ymap, Ri, RiT, Wf, L.seg1(ws, seg, L.WPHI),
                          L.seg1(ws, seg, L.PSI), L.seg2(ws, seg, L.TFULL, nf), H)
     return factor(H, Lm, dm)
 

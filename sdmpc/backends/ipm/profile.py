@@ -70,9 +70,9 @@ def profile_iteration(solver, x, *, iteration: int = 3, repeats: int = 10, warm=
         sec["Schur complement: form H (dense)"] = _best(lambda: dense_schur(
             blk, fptr, fa, fc, fv, w["Ri"], w["RiT"], w["ybuf"], act, w["Bm"], w["H"]), repeats)
     else:
-        tt, tptr, bphi, phi, phit, ymap = data.struct
+        tt, tptr, bphi, cptr, prow, pval, ymap = data.struct
         sec["Schur complement: form H (structured)"] = _best(lambda: structured_schur(
-            blk, tt, tptr, bphi, phi, phit, ymap, w["Ri"], w["RiT"], Wf, w["wphi"], w["psi"], w["Tfull"],
+            blk, tt, tptr, bphi, cptr, prow, pval, ymap, w["Ri"], w["RiT"], Wf, w["wphi"], w["psi"], w["Tfull"],
             w["H"]), repeats)
     sec["Schur complement: Cholesky"] = _best(lambda: factor(w["H"], w["Lm"], w["dm"]), repeats)
     hiso = np.empty(len(blk))

@@ -8,7 +8,7 @@ F_i the block columns of G), formed two ways, and its factorisation.
       H[(a, b), (c, d)] += 2 [(E_t^T W E_s)_ac (F_t^T W F_s)_bd + (E_t^T W F_s)_ad (F_t^T W E_s)_bc].
 
   Per block the small products of all its terms come from one ``Psi = Phi^T W Phi``,
-  ``Phi = [E_1 F_1 E_2 F_2 ...]`` (two BLAS products); the fill is then a Kronecker-like
+  ``Phi = [E_1 F_1 E_2 F_2 ...]`` (sparse: selections and small dense blocks); the fill is then a Kronecker-like
   loop over the term pairs, in the full coordinates vec(M), vec(L), vec(N), eps, and the
   duplication map of M's triangle contracts it to the decision vector once per iteration.
   For ``eps`` the variable is ``eps I_r``: its entries are traces of the same products.
@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .linalg import BLAS_FROM, JIT, SQRT2, chol_inplace, matmul, sq
+from .linalg import JIT, SQRT2, chol_inplace, matmul, sq
 
 #: status codes the Schur complement can end an iteration with (see kernel.STATUS)
 SINGULAR, NOTPD = 5, 6
@@ -63,24 +63,50 @@ def _fill_pair(tt, t, s, Ps, T):
                 T[ot + a + bb * pt, os_] += w2 * acc
         return
     for bb in range(qt):
+        pf = Ps[ft + bb, es:es + ps]
         for a in range(pt):
-            row = ot + a + bb * pt
+            trow = T[ot + a + bb * pt]
+            pe = Ps[et + a, es:es + ps]
             for d in range(qs):
                 a2 = w2 * Ps[ft + bb, fs + d]
                 a3 = w2 * Ps[et + a, fs + d]
                 base = os_ + d * ps
                 for c in range(ps):
-                    T[row, base + c] += a2 * Ps[et + a, es + c] + a3 * Ps[ft + bb, es + c]
+                    trow[base + c] += a2 * pe[c] + a3 * pf[c]
 
 
 @njit(**JIT)
-def structured_schur(blk, tt, tptr, bphi, phi, phit, ymap, Ri, RiT, Wf, wphi, psi, T, H):
+def _psi(W, k, c0, r, cptr, prow, pval, WPT, Ps):
+    """Ps = Phi^T W Phi for the sparse Phi (CSC: columns c0..c0 + r of cptr, prow, pval):
+    WPT = (W Phi)^T row by row from the nonzeros of each column, then the upper triangle of
+    Ps from the nonzeros again (Phi's columns are selections and small dense blocks: ~10x
+    fewer flops than the dense products at n = 12)."""
+    for q in range(r):
+        row = WPT[q]
+        for i in range(k):
+            row[i] = 0.0
+        for z in range(cptr[c0 + q], cptr[c0 + q + 1]):
+            j, val = prow[z], pval[z]
+            for i in range(k):
+                row[i] += val * W[j, i]          # W symmetric: column j = row j
+    for p in range(r):
+        for q in range(p, r):
+            acc = 0.0
+            wq = WPT[q]
+            for z in range(cptr[c0 + p], cptr[c0 + p + 1]):
+                acc += pval[z] * wq[prow[z]]
+            Ps[p, q] = acc
+            Ps[q, p] = acc
+
+
+@njit(**JIT)
+def structured_schur(blk, tt, tptr, bphi, cptr, prow, pval, ymap, Ri, RiT, Wf, wphi, psi, T, H):
     """H (unknowns x unknowns) from the terms; see the module docstring.
 
     tt[t] = (variable code, rows p, cols q, column of E_t in Phi, column of F_t in Phi, offset
     of the variable in the full coordinates); block b's terms are tptr[b]..tptr[b + 1] (eps
-    last); bphi[b] = (offset of Phi_b in phi / phit, its column count r); ymap: full
-    coordinate -> decision vector index.
+    last); bphi[b] = (first column of Phi_b in the CSC arrays cptr, prow, pval, its column
+    count r); ymap: full coordinate -> decision vector index.
     """
     nf = T.shape[0]
     for i in range(nf):
@@ -93,29 +119,9 @@ def structured_schur(blk, tt, tptr, bphi, phi, phit, ymap, Ri, RiT, Wf, wphi, ps
         kk = k * k
         W = sq(Wf, 0, k)
         matmul(RiT[o:o + kk].reshape((k, k)), Ri[o:o + kk].reshape((k, k)), W, k)   # R^-T R^-1
-        po, r = bphi[b, 0], bphi[b, 1]
-        Phi = phi[po:po + k * r].reshape((k, r))
-        PhiT = phit[po:po + k * r].reshape((r, k))
-        WP = wphi[:k * r].reshape((k, r))
+        c0, r = bphi[b, 0], bphi[b, 1]
         Ps = psi[:r * r].reshape((r, r))
-        if k >= BLAS_FROM:
-            WP[:, :] = np.dot(W, Phi)
-            Ps[:, :] = np.dot(PhiT, WP)
-        else:
-            for p in range(k):
-                for q in range(r):
-                    WP[p, q] = 0.0
-                for j in range(k):
-                    w = W[p, j]
-                    for q in range(r):
-                        WP[p, q] += w * Phi[j, q]
-            for p in range(r):
-                for q in range(r):
-                    Ps[p, q] = 0.0
-                for j in range(k):
-                    w = PhiT[p, j]
-                    for q in range(r):
-                        Ps[p, q] += w * WP[j, q]
+        _psi(W, k, c0, r, cptr, prow, pval, wphi[:r * k].reshape((r, k)), Ps)
         for t in range(tptr[b], tptr[b + 1]):
             for s in range(t, tptr[b + 1]):
                 _fill_pair(tt, t, s, Ps, T)
