@@ -24,8 +24,8 @@ each state ``--repeats`` times (default 3; warm starts from the same previous po
 and keeps the minimum; all methods run on a state before the next one (interleaved), and the
 table shows the median over the states. Prints medians,
 ratios, iteration counts along the loop, agreement with the pinned eps, and where the time of a
-warm ipm step goes (the compiled kernel's sections timed on a real iterate, see
-``profile_kernel``). Usage: ``python benchmarks/ipm_step.py [--quick]``.
+warm ipm step goes (the ipm's public profiling hook, see ``profile_kernel``).
+Usage: ``python benchmarks/ipm_step.py [--quick]``.
 """
 from __future__ import annotations
 
@@ -40,14 +40,13 @@ import numpy as np
 
 import sdmpc
 from sdmpc.backends.clarabel_ import DEFAULTS as CLARABEL_DEFAULTS
-from sdmpc.formulation import certify
 from sdmpc.mpc import OnlineMPC
 from sdmpc.sim import RandomVertices, UniformSampling, simulate
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from offline_lookup import cvxpy_problem  # noqa: E402  (the same CVXPY model, not a copy)
 
-PINNED_X0 = 2079.3077      # tests/test_regression_eps.py (clarabel and cvxopt agree to 1e-8)
+PINNED_X0 = 2079.3076223628664   # tests/test_ipm.py: the ipm before the structured rewrite (certified)
 
 
 def gain(M, L):
@@ -92,7 +91,10 @@ def time_cvxpy(form, states, parametric, repeats=1, paper=False):
         theta.value = th
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            prob.solve(solver="CLARABEL", **opts)       # compiles the DPP problem (not timed)
+            try:
+                prob.solve(solver="CLARABEL", **opts)   # compiles the DPP problem (not timed)
+            except cp.error.SolverError:
+                pass                                    # compiled all the same
     for x in states:
         th, s = form.theta(x)
         wall = np.inf
@@ -131,110 +133,44 @@ def _min_time(f, reps):
 
 
 def profile_kernel(form, states, j=6, reps=300):
-    """Where a warm on-line step's time goes (the compiled kernel has no profiler).
+    """Where a warm on-line step's time goes, through the ipm's public profiling hook.
 
-    The warm-started solver is run along the loop to step 5; that step's solve is repeated with
-    max_iter = 1, 2 and j + 1 (minimum of ``reps`` runs each): the differences give the start
-    cost (floors and initial NT scaling) and the cost of one iteration. A solve stopped at
-    iteration j leaves that iterate in the kernel's workspace; each section function is then
-    timed on it (minimum of ``reps`` calls from Python, ~1 us of call overhead each), and the
-    Python side of a step (wrapper, then sdmpc's base class without the certificate) apart.
+    The warm-started solver is run along the loop to step 5; from its warm point,
+    :func:`sdmpc.backends.ipm.profile_iteration` gives the start cost, the cost of one
+    iteration (whole solves stopped after 1 and j + 1 iterations) and each section of
+    iteration j timed alone. The Python side of a step comes from the step's own timings:
+    ``solve_time`` (the kernel call and its wrapper), ``certificate_time``, and the rest of
+    ``Backend.solve`` (wall time minus both), each the minimum of ``reps // 3`` steps from the
+    same warm point.
     """
-    from sdmpc.backends import ipm_ as m
+    from sdmpc.backends.ipm import profile_iteration
 
     warm = sdmpc.backends.get("ipm").setup(form, warm_start=True)
     for x in states[:5]:
         warm.solve(x)
     x = states[5]
-    theta, s = form.theta(x)
-    h = form.rhs(theta)
     point = warm._last[id(warm._data)]
-    full_its = warm.solve(x).iterations
-    warm._last[id(warm._data)] = point
-
-    def kernel(max_iter):
-        data = sdmpc.backends.get("ipm").setup(form, max_iter=max_iter)._data
-        hi = h[data.perm].copy()
-        z0 = np.asarray(point[1])[data.perm].copy()
-        hist = np.zeros((max_iter + 1, 13))
-        run = lambda: m._hsd(data.blk, data.nu, data.Gs, data.GTs, data.fptr, data.fa, data.fc,  # noqa: E731
-                             data.fv, data.c, hi, data.G_pinv, point[0], z0, 1, data.fpar, data.ipar,
-                             hist, data.ws)
-        return data, hi, run
-
-    t1 = _min_time(kernel(1)[2], reps)
-    t2 = _min_time(kernel(2)[2], reps)
-    data, hi, run = kernel(j + 1)
-    tj = _min_time(run, reps)
-    it_cost = (tj - t1) / j
-    start = t1 - it_cost
-    data, hi, run = kernel(j)
-    out = run()
-    tau, kappa = out[4], out[5]
-    w = m._workspace_views(data)
-    blk, n = data.blk, data.c.size
-    act, cnt = np.empty(n, dtype=np.int64), np.zeros(3, dtype=np.int64)
-    Wk, wv = w["Wk"], w["wv"]
-    sec = {}
-    sec["Schur complement (P_i, B B^T, Cholesky)"] = _min_time(lambda: m._schur(
-        blk, data.fptr, data.fa, data.fc, data.fv, w["Ri"], w["RiT"], w["ybuf"], act, w["Bm"], w["M"],
-        w["Lm"], w["dm"]), reps)
-    hiso = np.empty(len(blk))
-    m._identity_multiples(blk, hi, hiso)
-    sec["scaled h and residual, lam factors"] = _min_time(lambda: m._scaled(
-        blk, w["Ri"], w["lam"], hi, hiso, w["rp"], w["hh"], w["rph"], w["lam2"], w["inv_lsum"],
-        w["inv_sqrt"], Wk[0]), reps)
-    c = data.c
-    m._svec(blk, w["hh"], w["hs"])
-    w["cmg"][:] = w["Bm"] @ w["hs"]
-    w["tmpn"][:] = w["cmg"] + c
-    w["cmg"][:] = c - w["cmg"]
-    m._cho_solve(w["Lm"], w["dm"], w["tmpn"], w["v"], n)
-    den = w["cmg"] @ w["v"] + w["hh"] @ w["hh"] + kappa / tau
-    w["r1"][:] = -w["rd"]
-    w["r2h"][:] = -w["rph"]
-    w["rc"][:] = -w["lam2"]
-
-    def lin():
-        return m._lin_solve(w["Bm"], blk, w["s1"], w["s2"], w["Lm"], w["dm"], w["hh"], w["cmg"], w["v"], den, w["inv_lsum"], tau,
-                            kappa, w["r1"], w["r2h"], 0.0, w["rc"], -tau * kappa, w["D"], w["Dr"], w["tmpn"],
-                            w["u"], w["dy"], w["Sh"], w["Zh"])
-
-    sec["Newton solves (2 per iteration)"] = 2 * _min_time(lin, reps)
-    dtau, dkap = lin()
-    step = data.opts["step"]
-    sec["step lengths (affine + corrected)"] = sum(_min_time(lambda: m._step_length(
-        blk, w["Sh"], w["Zh"], w["inv_sqrt"], dtau, dkap, tau, kappa, cap, Wk, wv, cnt), reps) for cap in (1.0, 1 / step))
-    a = m._step_length(blk, w["Sh"], w["Zh"], w["inv_sqrt"], dtau, dkap, tau, kappa, 1.0, Wk, wv, cnt)
-    sec["second-order term"] = _min_time(lambda: m._second_order(blk, w["Sh"], w["Zh"], w["rc"]), reps)
-    sec["NT scaling update (eig + Jacobi per block)"] = _min_time(lambda: m._update_scaling(
-        blk, min(1.0, step * a), w["lam"], w["Sh"], w["Zh"], w["Ri"], w["lam_new"], w["Ri_new"], Wk, wv, cnt), reps)
-    ipm = sdmpc.backends.get("ipm")
-    solver = ipm.setup(form, warm_start=True)
-    solver._last[id(solver._data)] = point
-    raw = m._solve_hsd(solver._data, h, point)
-    real = m._hsd
-    m._hsd = lambda *args: out          # the Python side alone: wrapper and base class
-    try:
-        t_wrap = _min_time(lambda: m._solve_hsd(data, h, point), reps)
-        t_solve = _min_time(lambda: solver.solve(x), reps // 3)
-    finally:
-        m._hsd = real
-    from sdmpc.solution import make_solution
-    cand = make_solution(form, raw, h, s, x, "ipm")
-    t_cert = _min_time(lambda: certify(form, cand.y, h, cand.Z), reps // 3)
-    print(f"\nwhere a warm step's time goes (CSTR state 5 of the loop, {full_its} iterations; minimum of "
-          f"{reps} runs):")
-    print(f"  kernel start (floors, initial NT scaling): {start * 1e6:6.0f} us; one iteration: {it_cost * 1e6:5.0f} us "
-          f"(iteration 1 alone {(t2 - t1) * 1e6:.0f} us)")
-    tot = sum(sec.values())
+    pr = profile_iteration(warm, x, iteration=j, repeats=reps, warm=point)
+    best = {"solve": np.inf, "cert": np.inf, "rest": np.inf}
+    for _ in range(max(1, reps // 3)):
+        warm._last[id(warm._data)] = point
+        sol = warm.solve(x)
+        best["solve"] = min(best["solve"], sol.solve_time)
+        best["cert"] = min(best["cert"], sol.certificate_time)
+        best["rest"] = min(best["rest"], sol.wall_time - sol.solve_time - sol.certificate_time)
+    its = sol.iterations
+    print(f"\nwhere a warm step's time goes (CSTR state 5 of the loop, {its} iterations, "
+          f"{pr['schur']} Schur complement; minimum of {reps} runs):")
+    print(f"  kernel start (floors, initial NT scaling): {pr['start'] * 1e6:6.0f} us; one iteration: "
+          f"{pr['per_iteration'] * 1e6:5.0f} us")
+    tot = sum(pr["sections"].values())
     print(f"  the sections of an iteration, each timed alone on iteration {j} (their sum, {tot * 1e6:.0f} us, "
-          f"includes ~1 us of Python call per section; shares of that sum):")
-    for name, t in sec.items():
-        print(f"    {name:45s} {t * 1e6:6.1f} us  {100 * t / tot:5.1f} %")
-    print(f"  Python per step: ipm wrapper {t_wrap * 1e6:.0f} us; Backend.solve around the kernel "
-          f"{(t_solve - t_cert) * 1e6:.0f} us without the certificate ({t_cert * 1e6:.0f} us)")
-    print(f"  estimated step: {(start + full_its * it_cost + t_solve - t_cert) * 1e3:.2f} ms")
+          f"includes a few us of Python call per section; shares of that sum):")
+    for name, t in pr["sections"].items():
+        print(f"    {name:55s} {t * 1e6:6.1f} us  {100 * t / tot:5.1f} %")
+    print(f"  per step: kernel + ipm wrapper {best['solve'] * 1e6:.0f} us, certificate {best['cert'] * 1e6:.0f} us, "
+          f"rest of Backend.solve {best['rest'] * 1e6:.0f} us")
+    print(f"  estimated step: {(pr['start'] + its * pr['per_iteration'] + best['rest'] + best['cert']) * 1e3:.2f} ms")
 
 
 def main(argv=None):
@@ -257,6 +193,7 @@ def main(argv=None):
     loop_its = [r["iterations"] for r in ctrl.records]
     loop_status = [r["status"] for r in ctrl.records]
     loop_relaxed = [bool(r.get("relaxed")) for r in ctrl.records]
+    loop_calls = [r["time"] for r in ctrl.records[1:]]
 
     # every method on a state before the next state (interleaved: slow phases of the shared
     # machine then hit all methods alike), each state `repeats` times, minimum kept
@@ -293,7 +230,7 @@ def main(argv=None):
         if st != ["optimal"]:
             print(f"  {k}: statuses {st} ({sum(r[4] != 'optimal' for r in v)} of {len(v)} not optimal)")
     e_ipm, e_cla = results["ipm cold"][0][3], results["clarabel"][0][3]
-    print(f"\neps at x0: ipm {e_ipm:.6f} (pinned {PINNED_X0}, rel {abs(e_ipm - PINNED_X0) / PINNED_X0:.1e}); "
+    print(f"\neps at x0: ipm {e_ipm:.10f} (pinned {PINNED_X0}, rel {abs(e_ipm - PINNED_X0) / PINNED_X0:.1e}); "
           f"clarabel {e_cla:.6f}; ipm vs clarabel rel {abs(e_ipm - e_cla) / e_cla:.1e}")
     worst = max(abs(a[3] - b[3]) / abs(b[3]) for a, b in zip(results["ipm warm"], results["clarabel"]))
     print(f"largest relative eps difference ipm warm vs clarabel along the loop: {worst:.1e}")
@@ -317,6 +254,8 @@ def main(argv=None):
         if ok:      # a failed CVXPY solve may end early or late: the ratio on its clean solves
             print(f"  {k} / ipm warm on the {len(ok)} states {k} solved 'optimal': median {np.median(ok):.1f}x, "
                   f"min {min(ok):.1f}x")
+    print(f"warm OnlineMPC(ipm) call along the closed loop (certificate and gain included): median "
+          f"{np.median(loop_calls) * 1e3:.2f} ms over {len(loop_calls)} calls")
     cold_its = [r[2] for r in results["ipm cold"]]
     print(f"\nclosed loop OnlineMPC(ipm, warm_start=True): iterations per step {loop_its}")
     print(f"  relaxed form (no 13b) from step {loop_relaxed.index(True) if any(loop_relaxed) else '-'}; "

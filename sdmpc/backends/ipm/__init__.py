@@ -181,8 +181,9 @@ def least_norm_dual(data: KernelData, Z):
     The embedding leaves a dual residual of ~1e-6 relative on the CSTR (its Z entries are
     ~1e5, rounding in the dual updates), above the certificate's TOL_DUAL; the correction is
     of that size, so Z stays PSD to rounding and the certificate, which recomputes
-    everything, judges the result. (A backend-independent dual repair in the certificate
-    makes this redundant; then it goes.)
+    everything, judges the result. (A correction in the NT metric, W (G u) W with H u the
+    residual, was tried: H is too ill-conditioned at the end for it. A backend-independent
+    dual repair in the certificate makes this one redundant; then it goes.)
     """
     from scipy.linalg import solve_triangular
 

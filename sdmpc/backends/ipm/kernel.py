@@ -22,6 +22,10 @@ STATUS = ("max iterations", "optimal", "primal infeasible", "dual infeasible", "
           "step too small", "initial point not interior")
 #: ipar[2]: how the Schur complement is formed
 SCHUR_STRUCTURED, SCHUR_DENSE = 0, 1
+#: the merit (largest residual over its tolerance) above which an indefinite Schur complement
+#: is regularised instead of ending the solve: the CSTR's ends near 3 (stopping there keeps its
+#: iterations), n = 16's first came at 400
+REGULARISE_ABOVE = 100.0
 
 
 @njit(**JIT)
@@ -249,7 +253,7 @@ def init_scaling(blk, S, Z, lam, Ri, Wf, wv):
 
 
 @njit(**JIT)
-def schur_and_factor(mode, blk, dense, struct, Ri, RiT, ws, seg, act, H, Lm, dm, Wf):
+def schur_and_factor(mode, blk, dense, struct, Ri, RiT, ws, seg, act, H, Lm, dm, Wf, regularise):
     """RiT, the Schur complement H (structured or dense) and its factor (Lm, dm): 0 or a status."""
     transpose_scaling(blk, Ri, RiT)
     if mode == SCHUR_DENSE:
@@ -262,7 +266,7 @@ def schur_and_factor(mode, blk, dense, struct, Ri, RiT, ws, seg, act, H, Lm, dm,
         nf = ymap.size
         structured_schur(blk, tt, tptr, bphi, cptr, prow, pval, ymap, Ri, RiT, Wf, L.seg1(ws, seg, L.WPHI),
                          L.seg1(ws, seg, L.PSI), L.seg2(ws, seg, L.TFULL, nf), H)
-    return factor(H, Lm, dm)
+    return factor(H, Lm, dm, regularise)
 
 
 @njit(**JIT)
@@ -392,7 +396,10 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
             break
 
         # ------------------------------------------------------ Schur complement, scaling
-        code = schur_and_factor(schur_mode, blk, dense, struct, Ri, RiT, ws, seg, act, H, Lm, dm, Wf)
+        # far from the tolerances an indefinite H (rounding) is regularised; near them rounding
+        # is what limits progress, and the best iterate is returned (REGULARISE_ABOVE)
+        code = schur_and_factor(schur_mode, blk, dense, struct, Ri, RiT, ws, seg, act, H, Lm, dm, Wf,
+                                best_merit > REGULARISE_ABOVE)
         if code != 0:
             status = code
             break

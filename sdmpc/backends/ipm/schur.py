@@ -189,20 +189,27 @@ def dense_schur(blk, fptr, fa, fc, fv, Ri, RiT, ybuf, act, Bm, H):
 
 
 @njit(**JIT)
-def factor(H, Lm, dm):
-    """Jacobi-scaled Cholesky factor: H = diag(dm) Lm Lm^T diag(dm). Returns 0, SINGULAR or
-    NOTPD. The scaling keeps the pivots in range."""
+def factor(H, Lm, dm, regularise=True):
+    """Jacobi-scaled Cholesky factor: H + diag(dm) (delta I) diag(dm) = diag(dm) Lm Lm^T diag(dm).
+    Returns 0, SINGULAR or NOTPD. The scaling keeps the pivots in range; delta is 0 unless
+    rounding makes the scaled H (unit diagonal) indefinite and ``regularise``, then the
+    smallest of 1e-13, 1e-11, 1e-9 that factors (a static regularisation: the Newton step stays
+    a descent direction and the certificate judges the result; needed at n = 16, where H lost
+    definiteness at a relative gap of 4e-6)."""
     n = H.shape[0]
     for i in range(n):
         if not (H[i, i] > 0.0 and H[i, i] < np.inf):
             return SINGULAR
         dm[i] = np.sqrt(H[i, i])
-    for i in range(n):
-        for j in range(n):
-            v = H[i, j]
-            if not abs(v) < np.inf:
-                return SINGULAR
-            Lm[i, j] = v / (dm[i] * dm[j])
-    if not chol_inplace(Lm, n):
-        return NOTPD
-    return 0
+    for attempt in range(4 if regularise else 1):
+        delta = 0.0 if attempt == 0 else 10.0 ** (2 * attempt - 15)
+        for i in range(n):
+            for j in range(n):
+                v = H[i, j]
+                if not abs(v) < np.inf:
+                    return SINGULAR
+                Lm[i, j] = v / (dm[i] * dm[j])
+            Lm[i, i] += delta
+        if chol_inplace(Lm, n):
+            return 0
+    return NOTPD
