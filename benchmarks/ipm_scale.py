@@ -149,14 +149,14 @@ def print_profile(n):
 COMPETITOR = "import numpy as np\na = np.random.rand(1500, 1500)\nwhile True:\n    a @ a\n"
 
 
-def contention(n=8, calls=6):
+def contention(n=8, calls=6, schur="structured"):
     """Warm step at n alone / beside one busy multi-threaded numpy process, threads=1 vs None."""
     p, X = random_problem(n, 2)
     rng = np.random.default_rng(1)
     states = [X[0]] + [X[0] * (1 - 0.05 * i) + 0.01 * rng.standard_normal(n) for i in range(1, calls + 1)]
 
     def step(threads):
-        ctrl = OnlineMPC(p, backend="ipm", warm_start=True, threads=threads)
+        ctrl = OnlineMPC(p, backend="ipm", warm_start=True, threads=threads, schur=schur)
         for x in states:
             ctrl(x)
         return float(np.median([r["time"] for r in ctrl.records[1:]]))
@@ -175,7 +175,8 @@ def contention(n=8, calls=6):
                 proc.kill()           # our own child, by its handle
                 proc.wait()
     env = {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
-    print(f"\ncontention, n = {n}, median warm OnlineMPC call over {calls} steps (env {env}):")
+    print(f"\ncontention, n = {n}, {schur} Schur complement, median warm OnlineMPC call over {calls} steps "
+          f"(env {env}):")
     for (label, threads), t in out.items():
         print(f"  {label:24s} threads={str(threads):5s} {t * 1e3:8.1f} ms")
 
@@ -191,7 +192,8 @@ def main(argv=None):
     print(f"sdmpc ipm scaling — {platform.machine()}, {os.cpu_count()} cores, load "
           f"{os.getloadavg()[0]:.1f}, python {platform.python_version()}, numpy {np.__version__}")
     if args.contention:
-        contention()
+        for schur in ("structured", "dense"):
+            contention(schur=schur)
         return
     ns = [int(v) for v in args.n.split(",")]
     scale_table(ns, args.cvxpy_up_to, args.dense_up_to, args.cvxopt_up_to)
