@@ -18,10 +18,13 @@ method:
   congruences around the sparse G (no (unknowns x block entries) matrix is stored);
 * **Mehrotra's predictor-corrector** with exact step lengths, the primal step from the
   linearised equation, and **warm starts** (``warm_start=True``) from a well-centred iterate
-  of the previous solve; the relaxed form's first solve starts from the full form's last point.
+  of the previous solve; the relaxed form's first solve starts from the full form's last point;
+* near the optimum the Schur complement's condition number passes 1/eps_machine: far from
+  the tolerances an indefinite factorisation is regularised (:func:`.schur.factor`), near
+  them the method returns its best iterate ("stalled" or the Schur complement's failure);
+  the dual gets a least-norm correction onto G^T Z = c (:func:`least_norm_dual`).
 
-The returned dual is the method's own (no polishing); sdmpc's certificate decides the status
-as for every backend, never this module's word. BLAS runs single-threaded during a solve by
+sdmpc's certificate decides the status as for every backend, never this module's word. BLAS runs single-threaded during a solve by
 default (``threads``), so that the step does not slow down when other processes share the
 cores. The kernel compiles once per environment (numba's on-disk cache); the first solver
 set up in a process loads (or compiles) it, timed apart as ``compile_time``, never as a setup
