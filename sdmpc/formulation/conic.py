@@ -26,9 +26,12 @@ from .lmi import DEFAULT_MARGIN, build_lmis
 
 __all__ = ["ConicForm", "Block", "formulate", "svec_operator", "terms_jacobian"]
 
-#: largest difference between CasADi's blocks and the terms' G y accepted, relative to |G| |y|:
-#: both compute the same products in a different order
+#: largest difference between CasADi's blocks (or Jacobian) and the terms' accepted, relative to
+#: |G| |y| (or max |G|): both compute the same products in a different order
 TERMS_TOL = 1e-12
+#: up to this many unknowns G is CasADi's Jacobian (checked against the terms entry by entry);
+#: above, it is built from the terms (n = 8 has 181 unknowns, the CSTR 16)
+EXACT_JACOBIAN_UP_TO = 200
 
 
 @dataclass(frozen=True)
@@ -210,10 +213,13 @@ def conic_from_blocks(problem: Problem, parts, y: ca.SX, theta: ca.SX, c: np.nda
     """Vectorise symbolic PSD blocks ``parts`` = [(name, kind, S)] and extract their affine
     coefficients in (y, theta): the one place a ConicForm is made.
 
-    Without ``terms``, G is CasADi's Jacobian. With them (one BlockTerms per block), G is
-    built from the terms (:func:`terms_jacobian`; CasADi's symbolic Jacobian in y is the
-    slowest step of formulating: 7 s at n = 20) and checked against CasADi's blocks
-    evaluated at random points (:func:`_check_terms_against`): a wrong term fails there.
+    Without ``terms``, G is CasADi's Jacobian. With them (one BlockTerms per block): up to
+    :data:`EXACT_JACOBIAN_UP_TO` unknowns G is still CasADi's Jacobian and the terms must
+    reproduce it entry by entry; above, G is built from the terms (:func:`terms_jacobian`;
+    CasADi's symbolic Jacobian in y is the slowest step of formulating: 7 s at n = 20) and
+    checked against CasADi's blocks evaluated at random points (:func:`_check_terms_against`).
+    Either way a wrong term fails at formulate time. (The two G differ by rounding, ~1e-15:
+    small problems keep CasADi's bits, to which some solvers' paths on the CSTR are sensitive.)
     """
     vecs, blocks, offset = [], [], 0
     for name, kind, S in parts:
@@ -226,13 +232,19 @@ def conic_from_blocks(problem: Problem, parts, y: ca.SX, theta: ca.SX, c: np.nda
     Jt = ca.jacobian(g, theta)
     if ca.depends_on(Jt, ca.vertcat(y, theta)):
         raise RuntimeError("internal error: LMI blocks are not affine in (y, theta)")
-    if terms is None:
+    if terms is None or y.shape[0] <= EXACT_JACOBIAN_UP_TO:
         Jy = ca.jacobian(g, y)
         if ca.depends_on(Jy, ca.vertcat(y, theta)):
             raise RuntimeError("internal error: LMI blocks are not affine in (y, theta)")
         f = ca.Function("conic", [y, theta], [g, Jy, Jt])
         g0, Gd, Hd = f(np.zeros(y.shape[0]), np.zeros(theta.shape[0]))
         G = _to_csc(Gd)
+        if terms is not None:
+            Gt = terms_jacobian(blocks, terms, var_slices, problem.n, y.shape[0])
+            err = float(abs(Gt - G).max()) if G.nnz or Gt.nnz else 0.0
+            if not err <= TERMS_TOL * max(1.0, float(abs(G).max())):
+                raise RuntimeError(f"internal error: the LMI terms do not reproduce the blocks' Jacobian "
+                                   f"(largest difference {err:.3g})")
     else:
         f = ca.Function("conic", [y, theta], [g, Jt])
         g0, Hd = f(np.zeros(y.shape[0]), np.zeros(theta.shape[0]))
