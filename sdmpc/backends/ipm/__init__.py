@@ -28,7 +28,10 @@ sdmpc's certificate decides the status as for every backend, never this module's
 default (``threads``), so that the step does not slow down when other processes share the
 cores. The kernel compiles once per environment (numba's on-disk cache); the first solver
 set up in a process loads (or compiles) it, timed apart as ``compile_time``, never as a setup
-or solve time. :func:`profile_iteration` is the public profiling hook (time per iteration
+or solve time. (numba's cache keys a function on its own file only: after editing a module
+that cached kernels call, e.g. linalg.py or schur.py, delete this package's __pycache__/*.nb*
+so that kernel.hsd is recompiled; a process still running the old code may also rewrite the
+cache when it compiles something new.) :func:`profile_iteration` is the public profiling hook (time per iteration
 and per section on a real iterate). benchmarks/README.md has the measurements.
 """
 from __future__ import annotations
