@@ -22,7 +22,10 @@ method:
 * near the optimum the Schur complement's condition number passes 1/eps_machine: far from
   the tolerances an indefinite factorisation is regularised (:func:`.schur.factor`), near
   them the method returns its best iterate ("stalled" or the Schur complement's failure);
-  the dual gets a least-norm correction onto G^T Z = c (:func:`least_norm_dual`).
+* a cold solve starts the dual at the certificate's dual anchor (strictly dual feasible,
+  computed once per form at setup), so that the dual residual starts at rounding level; the
+  returned dual is the method's own, and the certificate's dual repair makes it exactly
+  feasible before the gap counts.
 
 sdmpc's certificate decides the status as for every backend, never this module's word. BLAS runs single-threaded during a solve by
 default (``threads``), so that the step does not slow down when other processes share the
@@ -40,6 +43,7 @@ import time
 
 import numpy as np
 
+from ...formulation.dual_repair import anchors_for, dual_anchors
 from ...solution import RawResult
 from ..base import Backend
 from . import kernel
@@ -76,10 +80,13 @@ def kernel_args(data: KernelData, hi, y0, Z0, mode, ipar=None, hist=None):
             y0, Z0, mode, data.fpar, ipar, hist, data.ws, data.seg)
 
 
-def warm_mode(data: KernelData, warm):
-    """(mode, y0, Z0) of the kernel for a warm point (y, Z) or None."""
+def warm_mode(data: KernelData, warm, cold_dual=None):
+    """(mode, y0, Z0) of the kernel for a warm point (y, Z) or None; without one, a strictly
+    dual-feasible ``cold_dual`` (stacked blocks) starts the dual."""
     n, N = data.c.size, _stack_size(data)
     mode, y0, Z0 = 0, np.zeros(n), np.zeros(N)
+    if warm is None and cold_dual is not None and np.shape(cold_dual) == (N,):
+        mode, Z0 = 3, np.ascontiguousarray(cold_dual, dtype=float)
     if warm is not None:
         yw, Zw = warm
         if yw is not None and np.shape(yw) == (n,) and np.all(np.isfinite(yw)):
@@ -140,25 +147,34 @@ class IpmBackend(Backend):
 
     def _solve(self, data, h, warm):
         t0 = time.perf_counter()
+        h = np.asarray(h, dtype=float)
+        cold_dual = None
+        if warm is None:
+            # the certificate's dual anchor (strictly dual feasible, computed at setup) starts the
+            # dual: the embedding keeps the initial dual residual's ratio to the primal one, and
+            # from dual_start * I that left ~1e-5 at the CSTR's optimum, too much for the repair
+            form = self.form if data is self._data else self.form.relaxed
+            anchors = anchors_for(dual_anchors(form), h) if form is not None and form.problem is not None else []
+            cold_dual = anchors[0].Z if anchors else None
         if self._threads is not None and data.uses_blas:
             controller, threads = self._threads
             with controller.limit(limits=threads, user_api="blas"):
-                raw = solve_hsd(data, np.asarray(h, dtype=float), warm)
+                raw = solve_hsd(data, h, warm, cold_dual)
         else:
-            raw = solve_hsd(data, np.asarray(h, dtype=float), warm)
+            raw = solve_hsd(data, h, warm, cold_dual)
         raw.solve_time = time.perf_counter() - t0
         return raw
 
 
-def solve_hsd(data: KernelData, h, warm) -> RawResult:
+def solve_hsd(data: KernelData, h, warm, cold_dual=None) -> RawResult:
     """Run the compiled embedding and turn its output into a RawResult."""
     hi = np.ascontiguousarray(h, dtype=float)
-    mode, y0, Z0 = warm_mode(data, warm)
+    mode, y0, Z0 = warm_mode(data, warm, cold_dual)
     args = kernel_args(data, hi, y0, Z0, mode)
     hist = args[15]
     (code, it, y, Zi, tau, kappa, hz, yb, Zb, taub, pres, dres, relgap, has_warm, yw, Zw) = kernel.hsd(*args)
     status = kernel.STATUS[code]
-    info = {"warm": mode > 0, "schur": data.schur}
+    info = {"warm": mode in (1, 2), "schur": data.schur}
     if data.opts["verbose"]:
         for j in range(it + 1):
             p = hist[j]
@@ -175,27 +191,8 @@ def solve_hsd(data: KernelData, h, warm) -> RawResult:
     if code == kernel.DINF:
         return RawResult(y=None, Z=None, outcome="failed", solver_status=status, iterations=it, info=info)
     outcome = "solved" if code == kernel.OPTIMAL else "inaccurate"
-    Z = least_norm_dual(data, Zb / taub)
+    Z = Zb / taub
     if has_warm:
         info["warm_point"] = (yw.copy(), Zw.copy())
     return RawResult(y=yb / taub, Z=Z, outcome=outcome, solver_status=status, iterations=it, info=info)
-
-
-def least_norm_dual(data: KernelData, Z):
-    """Z - G (G^T G)^-1 (G^T Z - c): the least-norm correction onto G^T Z = c.
-
-    The embedding leaves a dual residual of ~1e-6 relative on the CSTR (its Z entries are
-    ~1e5, rounding in the dual updates), above the certificate's TOL_DUAL; the correction is
-    of that size, so Z stays PSD to rounding and the certificate, which recomputes
-    everything, judges the result. (A correction in the NT metric, W (G u) W with H u the
-    residual, was tried: H is too ill-conditioned at the end for it. A backend-independent
-    dual repair in the certificate makes this one redundant; then it goes.)
-    """
-    from scipy.linalg import solve_triangular
-
-    GT = data.GT
-    r = (GT @ Z - data.c) / data.d0
-    u = solve_triangular(data.L0, r, lower=True, check_finite=False)
-    u = solve_triangular(data.L0, u, lower=True, trans="T", check_finite=False) / data.d0
-    return Z - GT.T @ u
 

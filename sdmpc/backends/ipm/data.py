@@ -22,9 +22,8 @@ DEFAULTS = {
     "max_iter": 60,          # iteration cap (cold CSTR solves need ~30); an iteration budget
     "tol_feas": 1e-11,       # primal residual ||S - h - G y||_inf, relative (tight: OfflineMPC's
                              # x^T M^-1 x <= 1 + 1e-6 check amplifies it by ||M^-1 x||^2 ~ 1e4)
-    "tol_dual": 1e-5,        # dual residual ||G^T Z - c||_inf, relative, before the least-norm
-                             # correction (the embedding's dual residual stalls near 1e-6 on the
-                             # CSTR: rounding in Z ~ 1e5)
+    "tol_dual": 1e-5,        # dual residual ||G^T Z - c||_inf, relative (the certificate's
+                             # dual repair removes what is left)
     "tol_gap": 1e-8,         # relative duality gap |c^T y + <h, Z>|
     "tol_compl": 1e-7,       # relative complementarity <S, Z>
     "tol_infeas": 1e-8,      # ||G^T Z||_inf / -<h, Z> for a Farkas certificate (check_farkas
@@ -64,7 +63,6 @@ class KernelData:
     nu: int                  # barrier parameter of the cone: sum of block sizes
     Gs: tuple                # G as CSR (indptr, indices, values): G y in the kernel
     GTs: tuple               # G^T as CSR: G^T Z in the kernel
-    GT: sp.csr_matrix        # G^T for Python (the least-norm dual correction)
     dense: tuple             # per (block b, unknown i) the nonzeros (fa, fc) with values fv of
                              # F_i on block b, from fptr[b n + i]: the dense Schur complement
     struct: tuple            # (tt, tptr, bphi, cptr, prow, pval, ymap): the structured one
@@ -242,7 +240,7 @@ def prepare(form, options) -> KernelData:
     seg, total = layout.build(segs)
     as_i = lambda v: np.ascontiguousarray(v, dtype=np.int64)   # noqa: E731
     return KernelData(
-        blk=as_i(blk).reshape(-1, 4), nu=loff, Gs=_csr(G), GTs=_csr(G.T), GT=G.T.tocsr(), dense=dense_arrays,
+        blk=as_i(blk).reshape(-1, 4), nu=loff, Gs=_csr(G), GTs=_csr(G.T), dense=dense_arrays,
         struct=struct, c=np.ascontiguousarray(form.c, dtype=float), L0=L0, d0=d0,
         fpar=np.ascontiguousarray([opts[k] for k in FLOAT_OPTIONS], dtype=float),
         ipar=as_i([opts["max_iter"], opts["stall"], SCHUR_DENSE if dense else SCHUR_STRUCTURED]),

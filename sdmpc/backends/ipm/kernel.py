@@ -191,12 +191,13 @@ def start(blk, nu, Gs, GTs, hi, L0, d0, y0, Z0, mode, dual_start, warm_floor, wa
 
     Cold (mode 0): the least-squares primal point y0 = argmin ||h + G y|| (normal equations,
     with the factor of G^T G made at setup) shifted into the cone (as CVXOPT's conelp) and
-    Z0 = dual_start * I. Warm (mode 1, 2): y0 and Z0 (mode 2: Z0 = dual_start * I),
-    eigenvalues floored.
+    Z0 = dual_start * I. Mode 3: the same primal point and a given strictly dual-feasible Z0
+    (the certificate's dual anchor): the dual residual then starts, and stays, at rounding
+    level. Warm (mode 1, 2): y0 and Z0 (mode 2: Z0 = dual_start * I), eigenvalues floored.
     """
     nb = blk.shape[0]
     N = hi.size
-    if mode == 0:
+    if mode == 0 or mode == 3:
         spmv(GTs, hi, tmpn)
         cho_solve(L0, d0, tmpn, y, y.size)
         for i in range(y.size):
@@ -208,7 +209,7 @@ def start(blk, nu, Gs, GTs, hi, L0, d0, y0, Z0, mode, dual_start, warm_floor, wa
     for j in range(N):
         S[j] += hi[j]
         smax = max(smax, abs(S[j]))
-    if mode == 0:
+    if mode == 0 or mode == 3:
         lmin = np.inf
         for b in range(nb):
             k, o = blk[b, 0], blk[b, 1]
@@ -226,6 +227,8 @@ def start(blk, nu, Gs, GTs, hi, L0, d0, y0, Z0, mode, dual_start, warm_floor, wa
         for b in range(nb):
             k, o = blk[b, 0], blk[b, 1]
             floor_block(Z[o:o + k * k].reshape((k, k)), warm_floor_dual, Wf, wv, k)
+    elif mode == 3:
+        Z[:] = Z0                 # a strictly dual-feasible point (G^T Z0 = c, Z0 > 0)
     else:
         for j in range(N):
             Z[j] = dual_start * eye[j]
@@ -273,7 +276,8 @@ def schur_and_factor(mode, blk, dense, struct, Ri, RiT, ws, seg, act, H, Lm, dm,
 def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar, hist, ws, seg):
     """The homogeneous self-dual embedding, start to finish (see the package docstring).
 
-    mode 0: cold start; 1: warm from (y0, Z0); 2: warm from y0 with a cold dual.
+    mode 0: cold start; 1: warm from (y0, Z0); 2: warm from y0 with a cold dual; 3: cold
+    primal, dual from a strictly dual-feasible Z0.
     Returns (status, iterations, y, Z, tau, kappa, <h, Z>, the best iterate y_b, Z_b, tau_b
     with its pres, dres, relgap, and the warm point for the next solve: has_warm, y_w, Z_w).
     hist[it] records pcost, pres, dres, relgap, compl, tau, kappa, a_aff, sigma, alpha and the
