@@ -36,6 +36,9 @@ def theorem1_cvxpy(problem: Problem, x=None, *, margin: float = DEFAULT_MARGIN, 
     ``scale_delta``: the exact congruence of :func:`sdmpc.formulation.lmi.build_lmis` (rows and
     columns carrying -delta_max M scaled by delta_max^-1/2; same feasible set, better scaled;
     without it Clarabel fails on the CSTR at x0).
+    ``x=None``: the state enters as CVXPY parameters (DPP: compiled once, re-solved per state),
+    ``variables["x"]`` (n x 1, the normalised state x / ||x||) and ``variables["w"]``
+    (1 / ||x||^2), to be set before each solve.
     """
     import cvxpy as cp
 

@@ -13,7 +13,7 @@ import pytest
 
 import sdmpc
 from sdmpc.formulation import ProblemTooLarge, build_lmis, check_size, estimate_size
-from sdmpc.formulation.conic import _extract
+from sdmpc.formulation.conic import conic_from_blocks
 
 
 def _random_problem(n, vertices, m=2, seed=0):
@@ -92,7 +92,11 @@ def test_extraction_equals_symbolic_jacobian():
 def test_relaxed_slice_equals_second_extraction():
     for p in _problems()[:3]:
         form = sdmpc.formulate(p)
-        ref = _extract(p, form.margin, form.scale_delta, form.nesting, constraint_rows=False)
+        sym = build_lmis(p, margin=form.margin, scale_delta=form.scale_delta, nesting=form.nesting,
+                         constraint_rows=False)
+        ref = conic_from_blocks(p, sym.blocks, sym.y, sym.theta, form.c, var_slices=sym.var_slices,
+                                theta_slices=sym.theta_slices, margin=form.margin,
+                                scale_delta=form.scale_delta, nesting=form.nesting, terms=sym.terms)
         rel = form.relaxed
         assert [(b.name, b.size, b.offset) for b in rel.blocks] == [(b.name, b.size, b.offset) for b in ref.blocks]
         assert abs(rel.G - ref.G).max() == 0 and abs(rel.H - ref.H).max() == 0
