@@ -7,8 +7,11 @@ old rule used, not a bound) and with the repaired dual (``gap``, a valid bound);
 weight t; and the repaired dual's residual (relative to the rounding scale) and worst relative
 eigenvalue — both must be within DUAL_ROUNDING = 1e-12. ``old`` is the verdict of the former
 rule (raw gap / max(1, |eps~|), raw dual residual and PSD violation <= 1e-6) on the same raw
-dual, without the polishing ipm and sdpa used to apply. The anchors' set-up time per form is
-printed once per case.
+dual, without the polishing ipm and sdpa used to apply. ``noface`` and ``gap_nf``: the
+verdict and gap of the same certificate recomputed without the face candidate
+(``FACE_TAUS = ()``, the repair before it). The anchors' set-up time per form is printed once
+per case, and per case the median certificate time (ipm's solution) with and without the face
+candidate, measured side by side.
 
 Cases: the paper's CSTR at x0 and [0.05, 1], the spring-mass with k in [0.5, 2] (delta_max
 0.2, |u| <= 2), sdmpc's inverted pendulum, and seeded random open-loop-unstable systems
@@ -20,9 +23,12 @@ import argparse
 import time
 import warnings
 
+import contextlib
+
 import numpy as np
 
 import sdmpc
+from sdmpc.formulation import certify, dual_repair
 from sdmpc.formulation.dual_repair import dual_anchors
 
 
@@ -68,6 +74,29 @@ def old_rule(sol) -> str:
     return "optimal" if ok else "inaccurate"
 
 
+@contextlib.contextmanager
+def no_face():
+    """The repair without its face candidate (what it was before)."""
+    saved = dual_repair.FACE_TAUS
+    dual_repair.FACE_TAUS = ()
+    try:
+        yield
+    finally:
+        dual_repair.FACE_TAUS = saved
+
+
+def recertify(form, sol, x):
+    """sol's certificate recomputed (same y, Z), and its time."""
+    h = form.rhs(form.theta(x)[0])
+    t0 = time.perf_counter()
+    cert = certify(form, sol.y, h, sol.Z, relaxed=sol.relaxed)
+    return cert, time.perf_counter() - t0
+
+
+def verdict(cert) -> str:
+    return "optimal" if cert.feasible and cert.gap_ok else "inaccurate"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-n", type=int, default=12)
@@ -77,7 +106,8 @@ def main() -> None:
     warnings.simplefilter("ignore")
     names = [b for b in args.backends.split(",") if b in sdmpc.backends.available()]
     opts = {"scs": {"max_iters": args.scs_iters}}
-    head = (f"{'case':16s} {'backend':9s} {'status':10s} {'old':10s} {'gap_raw':>8s} {'gap':>8s} "
+    head = (f"{'case':16s} {'backend':9s} {'status':10s} {'old':10s} {'noface':10s} {'gap_raw':>8s} "
+            f"{'gap_nf':>8s} {'gap':>8s} "
             f"{'t':>8s} {'resid':>8s} {'min_eig':>9s}  failing part")
     print(head)
     for label, p, x in cases(args.max_n):
@@ -90,14 +120,27 @@ def main() -> None:
         for name in names:
             sol = sdmpc.backends.get(name).setup(form, **opts.get(name, {})).solve(x)
             c = sol.certificate
+            with no_face():
+                nf = recertify(form, sol, x)[0] if c is not None else None
 
             def f(v, fmt=".1e"):
                 return "n/a" if v is None else format(v, fmt)
             part = sol.reason.split(" (")[0].split(";")[0] if sol.reason else ""
             print(f"{label:16s} {name:9s} {sol.status:10s} {old_rule(sol):10s} "
-                  f"{f(c and c.gap_raw):>8s} {f(c and c.gap):>8s} {f(c and c.repair_weight):>8s} "
+                  f"{(verdict(nf) if nf else sol.status):10s} {f(c and c.gap_raw):>8s} "
+                  f"{f(nf and nf.gap):>8s} {f(c and c.gap):>8s} {f(c and c.repair_weight):>8s} "
                   f"{f(c and c.repaired_residual):>8s} {f(c and c.repaired_min_eig, '.1e'):>9s}  {part}",
                   flush=True)
+            if name == "ipm" and c is not None:
+                times = {"face": [], "noface": []}
+                for _ in range(7):          # interleaved, so that load changes hit both alike
+                    times["face"].append(recertify(form, sol, x)[1])
+                    with no_face():
+                        times["noface"].append(recertify(form, sol, x)[1])
+                tf, tn = np.median(times["face"]), np.median(times["noface"])
+                print(f"# {label}: certificate of ipm's solution: {tf * 1e3:.1f} ms with the face "
+                      f"candidate, {tn * 1e3:.1f} ms without ({tf / tn:.2f}x, +{(tf - tn) * 1e3:.1f} ms)",
+                      flush=True)
 
 
 if __name__ == "__main__":

@@ -145,3 +145,61 @@ def test_compare_shows_the_reason(cstr):
     row = res.rows[0]
     assert row["status"] == "inaccurate"
     assert f"primal violation {row['max_violation']:.2e} > {TOL_VIOLATION:g}" in row["reason"]
+
+
+@pytest.mark.parametrize("tau", [1e-10, 1e-13])
+def test_face_candidate_is_exactly_feasible(cstr_form, cstr, tau):
+    """The face candidate from ipm's dual at the CSTR's x0 (the case that made the face
+    candidate necessary: the anchor combination cost a gap of 2.0e-6 there): G^T Z = c to
+    rounding (recomputed here) and PSD up to rounding, before any combination with an anchor."""
+    from sdmpc.formulation.dual_repair import _face_dual, _face_masks, _weight, anchors_for
+    sol = sdmpc.backends.get("ipm").setup(cstr_form).solve(cstr.x0)
+    assert not sol.relaxed
+    h = cstr_form.rhs(cstr_form.theta(cstr.x0)[0])
+    anchors = anchors_for(dual_anchors(cstr_form), h)
+    eig = []
+    for k, idx, pos in cstr_form.size_groups():
+        B = sol.Z[pos].reshape(len(idx), k, k)
+        eig.append(np.linalg.eigh(0.5 * (B + B.transpose(0, 2, 1))))
+    Zf, lam_f = _face_dual(cstr_form, anchors[0].cols, eig, _face_masks(eig, tau))
+    res = np.abs(cstr_form.dual_map(Zf) - cstr_form.c)
+    scale = np.maximum(np.abs(cstr_form.c), abs(cstr_form.G).T @ np.abs(Zf))
+    assert np.max(res / scale) <= DUAL_ROUNDING
+    # PSD up to W_b's small negative eigenvalues (measured: -1.1e-11 absolute at tau = 1e-10)
+    assert _min_rel_eig(cstr_form, Zf) >= -1e-8
+    # so the anchor's weight is tiny, and the combination is PSD to rounding and still feasible
+    best = None
+    for a in anchors:
+        t = _weight(lam_f, a)
+        Zr = (1.0 - t) * Zf + t * a.Z
+        if best is None or -(h @ Zr) > best[0]:
+            best = (-(h @ Zr), t, Zr)
+    _, t, Zr = best
+    assert t <= 1e-6
+    assert _min_rel_eig(cstr_form, Zr) >= -DUAL_ROUNDING
+    res = np.abs(cstr_form.dual_map(Zr) - cstr_form.c)
+    assert np.max(res / np.maximum(np.abs(cstr_form.c), abs(cstr_form.G).T @ np.abs(Zr))) <= DUAL_ROUNDING
+    # its bound is within TOL_GAP of ipm's eps (without the face candidate: 2.0e-6)
+    eps_t = float(cstr_form.c @ sol.y)
+    assert abs(eps_t + h @ Zr) / abs(eps_t) <= TOL_GAP
+
+
+@pytest.mark.parametrize("name", ["ipm", "clarabel"])
+def test_cstr_x0_is_certified_optimal(cstr_form, cstr, name):
+    """With the face candidate, ipm's dual at the CSTR's x0 (residual 5.7e-6) and Clarabel's
+    are repaired within TOL_GAP (measured: gaps 1.2e-7 and 2.3e-8; without the face candidate
+    ipm's was 2.0e-6); the certified eps agree with cvxopt's to TOL_GAP."""
+    if name not in sdmpc.backends.available():
+        pytest.skip(f"{name} not installed")
+    sol = sdmpc.backends.get(name).setup(cstr_form).solve(cstr.x0)
+    assert sol.status == "optimal", sol.reason
+    cert = sol.certificate
+    assert cert.dual_exact and cert.gap <= TOL_GAP
+    Z = cert.repaired_Z
+    res = np.abs(cstr_form.dual_map(Z) - cstr_form.c)
+    assert np.max(res / np.maximum(np.abs(cstr_form.c), abs(cstr_form.G).T @ np.abs(Z))) <= DUAL_ROUNDING
+    assert _min_rel_eig(cstr_form, Z) >= -DUAL_ROUNDING
+    if "cvxopt" in sdmpc.backends.available():
+        ref = sdmpc.backends.get("cvxopt").setup(cstr_form).solve(cstr.x0)
+        assert ref.status == "optimal"
+        assert abs(sol.eps - ref.eps) <= 2 * TOL_GAP * ref.eps

@@ -31,17 +31,35 @@ Repair of a solver's Z (symmetrised), r = G^T Z - c, for every block b:
    ``t = max_b (d_b + s) / (1 + d_b)`` (s = ``_SAFETY``), so that
    ``Zr_b >= s Z1_b > 0`` in exact arithmetic and ``G^T Zr = c``.
 
-Every (anchor, metric) pair gives an exactly dual-feasible Zr; the one with the best bound
-``-<h, Zr>`` is kept.
+Every (anchor, metric) pair gives an exactly dual-feasible Zr. But the anchor's share costs
+``t <S(y), Z1>`` in the gap, and t is set by how far the correction D pushes Z's ~0
+eigenvalues below zero: with ipm's dual at the CSTR's x0 (residual 5.7e-6) the gap rose from
+2.4e-9 to 2.0e-6. Hence a third candidate, **the face** of the solver's Z (complementary
+slackness: near the optimum Z lives on the near-null space of S(y)), for each tau of
+:data:`FACE_TAUS`:
+
+3. per block, U_b = the eigenvectors of Z_b with eigenvalues Lambda_b above tau times its
+   largest, ``Z_b = U_b W_b U_b^T``, and ``W_b = Lambda_b + dW_b`` with ``G^T Z = c`` and the
+   least ``sum_b ||Lambda_b^-1/2 dW_b Lambda_b^-1/2||_F^2`` (a least-norm problem in the svec
+   of the X_b = Lambda_b^-1/2 W_b Lambda_b^-1/2, solved by a QR factorisation of its
+   transposed matrix; W_b stays PSD while ||X_b - I|| < 1). In the face the correction
+   hardly touches the directions where S(y) > 0, so it costs little gap; where a W_b still
+   has a slightly negative eigenvalue, step 2 is applied to it (its t is then tiny). When
+   the face has fewer unknowns than equations, or its matrix is rank deficient, there is no
+   candidate for that tau.
+
+The candidate with the best bound ``-<h, Zr>`` among those that pass the check below is kept
+(all of them are valid bounds).
 Z1's metric does better on low-rank duals (interior-point solvers near the optimum), the
-Euclidean one when the solver's Z is well inside the cone (SDPA).
+Euclidean one when the solver's Z is well inside the cone (SDPA), the face on duals that
+are accurate in their face but with a residual of ~1e-6 (ipm, Clarabel on the spring-mass).
 
 The result is then *checked*, not trusted: its residual (``max_i |G^T Zr - c|_i`` relative to
 the rounding scale ``max(|c_i|, (|G|^T |Zr|)_i)``) and its PSD violation
 (``max(0, -lambda_min(Zr_b)) / max |lambda(Zr_b)|``) must both be at most
 :data:`DUAL_ROUNDING`. The gap computed with Zr is then a valid bound up to that rounding.
-Its cost in the gap is ``t <S(y), Z1 - Z - D> + <S(y), D>``; measured in
-benchmarks/README.md ("Dual repair").
+The cost in the gap of steps 1-2 is ``t <S(y), Z1 - Z - D> + <S(y), D>``; all of it is
+measured in benchmarks/README.md ("Dual repair").
 """
 from __future__ import annotations
 
@@ -50,7 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["DUAL_ROUNDING", "ANCHOR_MUS", "ANCHOR_WS", "DualAnchor", "DualRepair", "dual_anchors", "anchors_for", "repair_dual"]
+__all__ = ["DUAL_ROUNDING", "ANCHOR_MUS", "ANCHOR_WS", "DualAnchor", "DualRepair", "dual_anchors", "anchors_for", "repair_dual", "FACE_TAUS"]
 
 #: the repaired dual must satisfy G^T Z = c and Z >= 0 to this relative bound (rounding level:
 #: ~4500 units of roundoff, i.e. ~50 k u for the largest blocks here, k <= 90)
@@ -67,6 +85,11 @@ ANCHOR_WS = (1.0, 1e2, 1e4)
 #: PSD safety of the convex combination (relative to lambda_min(Z1)): keeps the repaired Z
 #: strictly inside so that rounding cannot push an eigenvalue below zero
 _SAFETY = 1e-10
+#: the face candidates: U_b = the eigenvectors of the solver's Z_b above tau times its largest
+#: eigenvalue. Measured (benchmarks/README.md, "Dual repair"): 1e-10 is the one that certifies
+#: Clarabel on the spring-mass (gap 9.8e-7), 1e-13 ipm there (6.4e-7); 1e-7 only improved
+#: already certified gaps and cost another least-norm solve
+FACE_TAUS = (1e-10, 1e-13)
 _NEWTON_MAX = 200
 
 
@@ -84,6 +107,7 @@ class DualAnchor:
     w: float                 # the (13b) constant of its right-hand side (1 without rows)
     w_pos: int               # a stack position where h carries w (-1: the form has no rows)
     newton_iterations: int
+    cols: list               # per size group: (active unknowns, G's column blocks), for the face
 
 
 @dataclass
@@ -264,7 +288,7 @@ def _anchor_from(form, cols, Si, mu, w, w_pos, it, abs_GT, gram):
     if not np.all(lam > 0):
         return None
     return DualAnchor(Z=Zs, lam_min=lam, chol=chol, groups=[B for _, _, B in W], abs_GT=abs_GT,
-                      gram=gram, mu=mu, w=w, w_pos=w_pos, newton_iterations=it)
+                      gram=gram, mu=mu, w=w, w_pos=w_pos, newton_iterations=it, cols=cols)
 
 
 def anchors_for(anchors: list, h: np.ndarray) -> list:
@@ -303,10 +327,97 @@ def _relative_min_eig(lam):
     return lam[:, 0] / np.maximum(scale, 1e-300)
 
 
+def _face_masks(eig, tau):
+    """Per size group: the eigenvalues of every block above tau times its largest (and > 0)."""
+    return [lam > np.maximum(tau * lam[:, -1:], 0.0) for lam, _ in eig]
+
+
+def _face_dual(form, cols, eig, masks):
+    """The solver's Z corrected within its face onto ``G^T Z = c``: per block
+    ``Z_b = U_b W_b U_b^T`` with U_b its eigenvectors of ``masks`` (eigenvalues Lambda_b), and
+    ``W_b = W0_b + dW_b`` from ``W0_b = U_b^T Z_b U_b = Lambda_b`` with the least
+    ``sum_b ||Lambda_b^-1/2 dW_b Lambda_b^-1/2||_F`` (W0's own metric: W_b stays PSD while that
+    norm is < 1; the Frobenius one pushed the small eigenvalues below zero). Returns (stacked
+    Z, per-block lambda_min of Z), or None when the equations have no solution in the face."""
+    parts, w0, dscale, layout = [], [], [], []
+    for (A, F), (lam, V), keep_g in zip(cols, eig, masks):
+        for j in range(len(lam)):
+            keep = keep_g[j]
+            r = int(keep.sum())
+            if r == 0:
+                layout.append(None)
+                continue
+            U = V[j][:, keep]
+            act = A[j][A[j] >= 0]
+            M = U.T @ F[j, :len(act)] @ U                              # <F_i, U W U^T> = <U^T F_i U, W>
+            iu = np.triu_indices(r)
+            lk = lam[j][keep]
+            # x = svec(X) (off-diagonals times sqrt 2: Euclidean = Frobenius) of X in
+            # W = W0^1/2 X W0^1/2, i.e. W_pq = sqrt(l_p l_q) X_pq
+            sc = np.where(iu[0] == iu[1], 1.0, np.sqrt(2.0))
+            d = np.sqrt(lk[iu[0]] * lk[iu[1]]) / sc
+            P = np.zeros((form.n_vars, len(iu[0])))
+            P[act] = M[:, iu[0], iu[1]] * (sc * sc * d)          # <M, W> = sum_p<=q (2 - [p=q]) M_pq W_pq
+            parts.append(P)
+            w0.append(np.where(iu[0] == iu[1], 1.0, 0.0))            # x of W0 = Lambda
+            dscale.append(d)
+            layout.append((U, iu))
+    if not parts:
+        return None
+    A = np.hstack(parts)
+    if A.shape[1] < A.shape[0]:             # fewer unknowns than equations: not met in general
+        return None
+    # the least-norm x of A x = c from A^T = Q R (A is short and wide); a rank-deficient A
+    # (the face too small for the equations) gives no candidate
+    Q, R = sla.qr(A.T, mode="economic", check_finite=False)
+    if not np.all(np.abs(np.diagonal(R)) > 1e-14 * np.abs(R).max()):
+        return None
+    x = np.concatenate(w0)
+    for _ in range(2):          # the least-norm step, then one refinement of its rounding
+        x = x + Q @ sla.solve_triangular(R, form.c - A @ x, trans="T", check_finite=False)
+    w = x * np.concatenate(dscale)          # the upper triangle of every W_b
+    Zs = np.zeros(form.stack_size)
+    i = off = 0
+    for (k, idx, pos), (lam, _) in zip(form.size_groups(), eig):
+        for j in range(len(lam)):
+            item = layout[i]
+            i += 1
+            if item is None:
+                continue
+            U, iu = item
+            Wb = np.zeros((U.shape[1], U.shape[1]))
+            Wb[iu] = w[off:off + len(iu[0])]
+            off += len(iu[0])
+            Wb = Wb + np.triu(Wb, 1).T
+            Zs[pos[j]] = (U @ Wb @ U.T).ravel()
+    lam_min = np.empty(len(form.blocks))
+    for k, idx, B in _blocks(form, Zs):
+        lam_min[idx] = np.linalg.eigvalsh(B)[:, 0]
+    return Zs, lam_min
+
+
+def _weight(lam_base, anchor):
+    """The smallest t with (1 - t) Z + t Z1 >= s Z1 per block, from lambda_min(Z_b)."""
+    d = np.maximum(0.0, -lam_base) / anchor.lam_min
+    return min(1.0, float(np.max((d + _SAFETY) / (1.0 + d))))
+
+
+def _measure(form, Zr, abs_GT):
+    """(residual, min_eig) of a repaired dual, as :class:`DualRepair` reports them."""
+    res = np.abs(form.dual_map(Zr) - form.c)
+    scale = np.maximum(np.abs(form.c), abs_GT @ np.abs(Zr))
+    residual = float(np.max(res / np.maximum(scale, 1e-300)))
+    rel = np.empty(len(form.blocks))
+    for k, idx, B in _blocks(form, Zr):
+        rel[idx] = _relative_min_eig(np.linalg.eigvalsh(B))
+    return residual, float(rel.min())
+
+
 def repair_dual(form, Z: np.ndarray, anchors: list, h: np.ndarray) -> DualRepair:
     """Repair the solver's dual ``Z`` (stacked full blocks of ``form``) for the right-hand side
-    ``h``; see the module docstring. Every (anchor, metric) pair gives an exactly feasible dual;
-    the one with the best bound ``-<h, Z>`` is kept (any of them is valid)."""
+    ``h``; see the module docstring. Every candidate is an exactly feasible dual in exact
+    arithmetic; the one with the best bound ``-<h, Z>`` among those that pass the check is
+    kept (any of them is valid)."""
     W = _blocks(form, Z)
     nb = len(form.blocks)
     Zsym = _stack(form, W)
@@ -314,11 +425,13 @@ def repair_dual(form, Z: np.ndarray, anchors: list, h: np.ndarray) -> DualRepair
     raw_res = float(np.max(np.abs(r))) / max(1.0, float(np.max(np.abs(form.c))))
     Zc = Zsym - form.G @ sla.cho_solve(anchors[0].gram, r, check_finite=False)        # Euclidean least-norm correction
     lam_raw, lam_c, raw_viol = np.empty(nb), np.empty(nb), np.empty(nb)
+    eig = []
     for (k, idx, B), (_, _, C) in zip(W, _blocks(form, Zc)):
-        lam = np.linalg.eigvalsh(np.concatenate([B, C]))[:, [0, -1]]     # one LAPACK batch
-        c = len(idx)
-        lam_raw[idx], lam_c[idx] = lam[:c, 0], lam[c:, 0]
-        raw_viol[idx] = np.maximum(0.0, -lam[:c, 0]) / np.maximum(1.0, np.maximum(-lam[:c, 0], lam[:c, 1]))
+        lam_B, V = np.linalg.eigh(B)
+        eig.append((lam_B, V))
+        lam = np.linalg.eigvalsh(C)
+        lam_raw[idx], lam_c[idx] = lam_B[:, 0], lam[:, 0]
+        raw_viol[idx] = np.maximum(0.0, -lam_B[:, 0]) / np.maximum(1.0, np.maximum(-lam_B[:, 0], lam_B[:, -1]))
     best = None
     hz, hc = float(h @ Zsym), float(h @ Zc)
     for anchor in anchors:
@@ -334,14 +447,29 @@ def repair_dual(form, Z: np.ndarray, anchors: list, h: np.ndarray) -> DualRepair
             bound = -((1.0 - t) * hb + t * h1)          # -<h, (1 - t) base + t Z1>
             if best is None or bound > best[0]:
                 best = (bound, base, t, anchor)
-    _, D, t, anchor = best
+    bound, D, t, anchor = best
     Zr = (1.0 - t) * (Zc if D is None else Zsym + D) + t * anchor.Z
-    res = np.abs(form.dual_map(Zr) - form.c)
-    scale = np.maximum(np.abs(form.c), anchor.abs_GT @ np.abs(Zr))
-    residual = float(np.max(res / np.maximum(scale, 1e-300)))
-    rel = np.empty(nb)
-    for k, idx, B in _blocks(form, Zr):
-        rel[idx] = _relative_min_eig(np.linalg.eigvalsh(B))
-    min_eig = float(rel.min())
+    residual, min_eig = _measure(form, Zr, anchor.abs_GT)
+    # the face of the solver's Z (complementary slackness): a candidate only where it passes
+    # the check and bounds better
+    seen = []
+    for tau in FACE_TAUS:
+        masks = _face_masks(eig, tau)
+        if any(all(np.array_equal(m, n) for m, n in zip(masks, prev)) for prev in seen):
+            continue
+        seen.append(masks)
+        face = _face_dual(form, anchors[0].cols, eig, masks)
+        if face is None:
+            continue
+        Zf, lam_f = face
+        # the anchor with the best bound (t is known before the combination is formed)
+        tf, bf, a = max(((tc, -((1.0 - tc) * float(h @ Zf) + tc * float(h @ a.Z)), a)
+                         for a in anchors for tc in [_weight(lam_f, a)]), key=lambda v: v[1])
+        if bf <= bound and residual <= DUAL_ROUNDING and -min_eig <= DUAL_ROUNDING:
+            continue
+        Zfr = (1.0 - tf) * Zf + tf * a.Z
+        res_f, eig_f = _measure(form, Zfr, a.abs_GT)
+        if res_f <= DUAL_ROUNDING and -eig_f <= DUAL_ROUNDING:
+            bound, Zr, t, residual, min_eig = bf, Zfr, tf, res_f, eig_f
     return DualRepair(Z=Zr, weight=t, residual=residual, violation=max(0.0, -min_eig), min_eig=min_eig,
                       raw_residual=raw_res, raw_violation=float(raw_viol.max()))
