@@ -367,14 +367,16 @@ def _face_dual(form, cols, eig, masks):
     A = np.hstack(parts)
     if A.shape[1] < A.shape[0]:             # fewer unknowns than equations: not met in general
         return None
-    # the least-norm x of A x = c from A^T = Q R (A is short and wide); a rank-deficient A
-    # (the face too small for the equations) gives no candidate
-    Q, R = sla.qr(A.T, mode="economic", check_finite=False)
+    # the least-norm x of A x = c: x = A^T (R^T R)^-1 r with R of A^T = Q R (A is short and
+    # wide; Q is not formed: semi-normal equations, made accurate by the refinement steps);
+    # a rank-deficient A (the face too small for the equations) gives no candidate
+    R = sla.qr(A.T, mode="r", check_finite=False)[0][:A.shape[0]]
     if not np.all(np.abs(np.diagonal(R)) > 1e-14 * np.abs(R).max()):
         return None
     x = np.concatenate(w0)
-    for _ in range(2):          # the least-norm step, then one refinement of its rounding
-        x = x + Q @ sla.solve_triangular(R, form.c - A @ x, trans="T", check_finite=False)
+    for _ in range(3):          # the least-norm step, then refinements of its rounding
+        v = sla.solve_triangular(R, form.c - A @ x, trans="T", check_finite=False)
+        x = x + A.T @ sla.solve_triangular(R, v, check_finite=False)
     w = x * np.concatenate(dscale)          # the upper triangle of every W_b
     Zs = np.zeros(form.stack_size)
     i = off = 0
