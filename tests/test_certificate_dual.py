@@ -150,8 +150,9 @@ def test_compare_shows_the_reason(cstr):
 @pytest.mark.parametrize("tau", [1e-10, 1e-13])
 def test_face_candidate_is_exactly_feasible(cstr_form, cstr, tau):
     """The face candidate from ipm's dual at the CSTR's x0 (the case that made the face
-    candidate necessary: the anchor combination cost a gap of 2.0e-6 there): G^T Z = c to
-    rounding (recomputed here) and PSD up to rounding, before any combination with an anchor."""
+    candidate necessary: with the ipm kernel before the structured one the anchor combination
+    cost a gap of 2.0e-6 there): G^T Z = c to rounding (recomputed here), PSD up to W's small
+    negative eigenvalues, and after the anchor's tiny share PSD to rounding."""
     from sdmpc.formulation.dual_repair import _face_dual, _face_masks, _weight, anchors_for
     sol = sdmpc.backends.get("ipm").setup(cstr_form).solve(cstr.x0)
     assert not sol.relaxed
@@ -175,20 +176,22 @@ def test_face_candidate_is_exactly_feasible(cstr_form, cstr, tau):
         if best is None or -(h @ Zr) > best[0]:
             best = (-(h @ Zr), t, Zr)
     _, t, Zr = best
-    assert t <= 1e-6
+    assert t <= 1e-6                  # measured: 2.1e-8 (structured ipm), 1.6e-8 (previous kernel)
     assert _min_rel_eig(cstr_form, Zr) >= -DUAL_ROUNDING
     res = np.abs(cstr_form.dual_map(Zr) - cstr_form.c)
     assert np.max(res / np.maximum(np.abs(cstr_form.c), abs(cstr_form.G).T @ np.abs(Zr))) <= DUAL_ROUNDING
-    # its bound is within TOL_GAP of ipm's eps (without the face candidate: 2.0e-6)
+    # its bound is within TOL_GAP of ipm's eps (measured 1.3e-7; the previous kernel's without
+    # the face candidate: 2.0e-6)
     eps_t = float(cstr_form.c @ sol.y)
     assert abs(eps_t + h @ Zr) / abs(eps_t) <= TOL_GAP
 
 
 @pytest.mark.parametrize("name", ["ipm", "clarabel"])
 def test_cstr_x0_is_certified_optimal(cstr_form, cstr, name):
-    """With the face candidate, ipm's dual at the CSTR's x0 (residual 5.7e-6) and Clarabel's
-    are repaired within TOL_GAP (measured: gaps 1.2e-7 and 2.3e-8; without the face candidate
-    ipm's was 2.0e-6); the certified eps agree with cvxopt's to TOL_GAP."""
+    """ipm's and Clarabel's duals at the CSTR's x0 are repaired exactly and within TOL_GAP
+    (measured 2026-12-15: gaps 1.3e-7 (structured ipm) and 2.3e-8; the previous ipm kernel's
+    was 2.0e-6 without the face candidate, 1.2e-7 with it); the certified eps agree with
+    cvxopt's to 2 TOL_GAP (measured: ipm 4.8e-7 below, Clarabel 3.5e-9 above)."""
     if name not in sdmpc.backends.available():
         pytest.skip(f"{name} not installed")
     sol = sdmpc.backends.get(name).setup(cstr_form).solve(cstr.x0)

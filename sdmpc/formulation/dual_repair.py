@@ -33,8 +33,8 @@ Repair of a solver's Z (symmetrised), r = G^T Z - c, for every block b:
 
 Every (anchor, metric) pair gives an exactly dual-feasible Zr. But the anchor's share costs
 ``t <S(y), Z1>`` in the gap, and t is set by how far the correction D pushes Z's ~0
-eigenvalues below zero: with ipm's dual at the CSTR's x0 (residual 5.7e-6) the gap rose from
-2.4e-9 to 2.0e-6. Hence a third candidate, **the face** of the solver's Z (complementary
+eigenvalues below zero: with ipm's dual at the CSTR's x0 (residual 5.7e-6, the kernel before
+the structured one) the gap rose from 2.4e-9 to 2.0e-6. Hence a third candidate, **the face** of the solver's Z (complementary
 slackness: near the optimum Z lives on the near-null space of S(y)), for each tau of
 :data:`FACE_TAUS`:
 
@@ -87,7 +87,7 @@ ANCHOR_WS = (1.0, 1e2, 1e4)
 _SAFETY = 1e-10
 #: the face candidates: U_b = the eigenvectors of the solver's Z_b above tau times its largest
 #: eigenvalue. Measured (benchmarks/README.md, "Dual repair"): 1e-10 is the one that certifies
-#: Clarabel on the spring-mass (gap 9.8e-7), 1e-13 ipm there (6.4e-7); 1e-7 only improved
+#: Clarabel on the spring-mass (gap 9.8e-7), 1e-13 the previous ipm kernel there (6.4e-7); 1e-7 only improved
 #: already certified gaps and cost another least-norm solve
 FACE_TAUS = (1e-10, 1e-13)
 _NEWTON_MAX = 200
