@@ -27,10 +27,11 @@ __all__ = ["Problem", "MixedConstraintWarning", "ConicForm", "formulate", "solve
 __version__ = "0.1.0"
 
 
-def solve_lmi(problem: Problem, x, backend: str = "clarabel", **options) -> LMISolution:
+def solve_lmi(problem: Problem, x, backend: str | None = None, **options) -> LMISolution:
     """Solve Theorem 1 once at state ``x`` and certify the result.
 
-    For repeated solves build the form and the solver once instead:
+    ``backend=None`` is :data:`sdmpc.backends.DEFAULT_BACKEND` (a chain: each option goes to
+    the members that accept it). For repeated solves build the form and the solver once instead:
     ``sdmpc.backends.get(backend).setup(sdmpc.formulate(problem), **options).solve(x)``.
     Options not understood by sdmpc are passed to the solver.
     """
@@ -38,5 +39,5 @@ def solve_lmi(problem: Problem, x, backend: str = "clarabel", **options) -> LMIS
         raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
     form_opts = {k: options.pop(k) for k in ("margin", "scale_delta", "max_memory", "max_seconds")
                  if k in options}
-    solver = backends.get(backend).setup(formulate(problem, **form_opts), **options)
+    solver = backends.get(backends.DEFAULT_BACKEND if backend is None else backend).setup(formulate(problem, **form_opts), **options)
     return solver.solve(x)

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .backends import DEFAULT_BACKEND, default_members
+
 __all__ = ["main", "build_parser"]
 
 EXIT_OK, EXIT_PROBLEM, EXIT_USAGE = 0, 1, 2
@@ -334,7 +336,9 @@ def _cmd_compare(args) -> int:
         from .compare import CLOSED_LOOP_FIELDS, compare_closed_loop
         from .mpc.base import GAMMA_SLACK
 
-        runnable = [r["backend"] for r in result.rows if r["status"] not in ("unavailable", "error")]
+        # without --backends the table shows every backend, the closed loops use the default path
+        runnable = [backends.DEFAULT_BACKEND] if names is None else \
+            [r["backend"] for r in result.rows if r["status"] not in ("unavailable", "error")]
         with Progress(console=Console(stderr=True), transient=True) as bar:
             task = bar.add_task("closed loops", total=None)
             rows = compare_closed_loop(ex, runnable, controllers, seed=args.seed, t_final=t_final,
@@ -502,7 +506,7 @@ def _add_run_options(p, *, controller: bool):
     if controller:
         p.add_argument("--controller", choices=("online", "offline", "nominal"), default="online",
                        help="on-line MPC (Theorem 1), off-line table (Algorithm 1) or the nominal QP MPC")
-        p.add_argument("--backend", default="clarabel", help="SDP backend (default clarabel)")
+        p.add_argument("--backend", default=DEFAULT_BACKEND, help=f"SDP backend (default {DEFAULT_BACKEND})")
         p.add_argument("--table", metavar="FILE", help="offline: a table saved by `sdmpc offline build`")
         p.add_argument("--horizon", type=int, default=20, help="nominal: QP horizon (default 20)")
     p.add_argument("--x0", metavar="X1,X2,...", help="initial state (default: the example's x0)")
@@ -708,7 +712,7 @@ def build_parser() -> argparse.ArgumentParser:
     b = osub.add_parser("build", help="build a table from the example's (or a file's) off-line states and save it")
     _add_source(b)
     b.add_argument("--states", metavar="FILE", help="CSV of off-line states, outermost first (default: the example's)")
-    b.add_argument("--backend", default="clarabel", help="SDP backend (default clarabel)")
+    b.add_argument("--backend", default=DEFAULT_BACKEND, help=f"SDP backend (default {DEFAULT_BACKEND})")
     b.add_argument("--out", default="table.npz", help="output file (default table.npz)")
     b.set_defaults(func=_cmd_offline_build, outputs=("out",))
     r = osub.add_parser("run", help="simulate the closed loop of a saved table")
@@ -732,8 +736,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lo", type=float, default=None, help="lower end (default 1e-4 delta_max)")
     p.add_argument("--hi", type=float, default=None, help="upper end (default 10 delta_max)")
     p.add_argument("--rtol", type=float, default=1e-3, help="relative width of the final bracket (default 1e-3)")
-    p.add_argument("--backends", default="clarabel,cvxopt", metavar="B1,B2",
-                   help="backends tried in order at each point (default clarabel,cvxopt)")
+    p.add_argument("--backends", default=",".join(default_members()), metavar="B1,B2",
+                   help=f"backends tried in order at each point (default {','.join(default_members())}, "
+                        f"the members of the default {DEFAULT_BACKEND})")
     p.add_argument("--json", metavar="OUT", help="also write the result as JSON")
     p.set_defaults(func=_cmd_masi, outputs=("json",))
 
@@ -747,9 +752,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "violated a constraint, or Dask lost runs (not stored: re-run).")
     _add_source(p)
     p.add_argument("--controllers", default="online,offline", help="online, offline, nominal (default online,offline)")
-    p.add_argument("--backends", default="clarabel+cvxopt", metavar="B1,B2",
-                   help="SDP backends (default clarabel+cvxopt: Clarabel, and CVXOPT where Clarabel gives no "
-                        "certified answer, as at some large-temperature CSTR states)")
+    p.add_argument("--backends", default=DEFAULT_BACKEND, metavar="B1,B2",
+                   help=f"SDP backends (default {DEFAULT_BACKEND}; a+b: b where a gives no certified answer)")
     p.add_argument("--runs", type=int, default=20, help="runs (default 20)")
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
     p.add_argument("--initial-states", default="ellipsoid", metavar="ellipsoid|FILE",

@@ -164,12 +164,13 @@ CLOSED_LOOP_FIELDS = ("controller", "backend", "J", "gamma0", "ratio", "max_cons
                       "step_time_median", "fallbacks", "converged", "error")
 
 
-def compare_closed_loop(example, backends, controllers=("online",), *, seed: int = 0,
+def compare_closed_loop(example, backends=None, controllers=("online",), *, seed: int = 0,
                         t_final: float = 2.0, sampling=None, uncertainty=None, x0=None,
                         simulator=None, progress=None, nominal_options=None) -> list:
     """Every (controller, backend) runs the same closed loop: same x0, same sampling intervals
     and the same uncertainty realisation (one seed). Returns one row per pair
     (keys :data:`CLOSED_LOOP_FIELDS`); a controller that raises gets a row with the error.
+    ``backends=None``: :data:`sdmpc.backends.DEFAULT_BACKEND` alone.
 
     ``gamma0`` is gamma(t0) of the on-line MPC (a certified bound: J <= gamma0), eps_1 of the
     off-line table (Theorem 2 gives stability only, so J/eps_1 is reported, not checked) and
@@ -193,6 +194,7 @@ def compare_closed_loop(example, backends, controllers=("online",), *, seed: int
     sampling.validate(p)
     sim = simulator or Simulator(p)
     uncertainty = RandomVertices() if uncertainty is None else uncertainty
+    backends = (_backends.DEFAULT_BACKEND,) if backends is None else tuple(backends)
     pairs = []
     for c in controllers:
         if c not in CONTROLLERS:

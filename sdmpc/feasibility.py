@@ -148,18 +148,21 @@ def _probe(problem: Problem, x0, name: str, options: dict):
     return sol, strict_margin(form, y, h)
 
 
-def certified_feasibility(problem: Problem, x0=None, backends=("clarabel", "cvxopt"),
+def certified_feasibility(problem: Problem, x0=None, backends=None,
                           options=None) -> FeasibilityVerdict:
     """Is Theorem 1 feasible for ``problem`` (at ``x0``; without it, (13c), (13d) alone)?
 
     Backends are tried in order until one certifies feasibility (with margin) or proves
     infeasibility; otherwise every backend is tried and the verdict is
     "no_point_within_radius" (some ray bounds the feasible set) or "unknown".
+    ``backends=None``: the members of :data:`sdmpc.backends.DEFAULT_BACKEND`, in order.
     """
     if not isinstance(problem, Problem):
         raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
     if x0 is not None:
         x0 = as_state(x0, problem.n, "x0")
+    if backends is None:
+        backends = _backends.default_members()
     names = [backends] if isinstance(backends, str) else list(backends)
     if not names:
         raise ValueError("backends must name at least one backend")
@@ -225,7 +228,7 @@ def _all_backends(names) -> list:
 
 
 def bisect_feasible(make_problem, lo: float, hi: float, x0=None, *, rtol: float = 1e-3,
-                    max_iter: int = 60, backends=("clarabel", "cvxopt"), options=None,
+                    max_iter: int = 60, backends=None, options=None,
                     scan: int = 6) -> BisectionResult:
     """Certified bisection over a scalar parameter of a family of problems.
 
@@ -245,6 +248,8 @@ def bisect_feasible(make_problem, lo: float, hi: float, x0=None, *, rtol: float 
     if isinstance(scan, bool) or not isinstance(scan, (int, np.integer)) or scan < 0:
         raise ValueError(f"scan must be an integer >= 0, got {scan!r}")
     history = []
+    if backends is None:
+        backends = _backends.default_members()
     every = _all_backends(backends)
 
     def check(value, names=backends):
@@ -317,7 +322,7 @@ def bisect_feasible(make_problem, lo: float, hi: float, x0=None, *, rtol: float 
 
 
 def max_sampling_interval(problem: Problem, x0=None, *, lo: float | None = None, hi: float | None = None,
-                          rtol: float = 1e-3, backends=("clarabel", "cvxopt"), options=None,
+                          rtol: float = 1e-3, backends=None, options=None,
                           scan: int = 6) -> BisectionResult:
     """The largest delta_max for which Theorem 1 is certified feasible (bisection).
 

@@ -23,5 +23,7 @@ def test_chain_falls_through_to_a_certified_member(cstr_form):
 def test_chain_errors(cstr_form):
     with pytest.raises(sdmpc.BackendUnavailable, match="nope: unknown backend"):
         sdmpc.backends.get("clarabel+nope")
-    with pytest.raises(ValueError, match="only the common options"):
-        sdmpc.backends.get("clarabel+cvxopt").setup(cstr_form, tol_feas=1e-9)
+    with pytest.raises(ValueError, match="'tol_fees' is accepted by no member of the chain"):
+        sdmpc.backends.get("clarabel+cvxopt").setup(cstr_form, tol_fees=1e-9)
+    chain = sdmpc.backends.get("clarabel+cvxopt").setup(cstr_form, tol_feas=1e-9, maxiters=50)
+    assert chain.solvers[0].options == {"tol_feas": 1e-9} and chain.solvers[1].options == {"maxiters": 50}

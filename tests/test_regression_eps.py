@@ -43,8 +43,11 @@ def test_cstr_optimal_eps_pinned_and_agreeing(solvers, x):
 
 
 def test_default_solve_lmi_at_x0(cstr):
+    """The default path (sdmpc.backends.DEFAULT_BACKEND, ipm then cvxopt) answers with its first
+    member on the CSTR."""
+    assert sdmpc.backends.DEFAULT_BACKEND == "ipm+cvxopt"
     sol = sdmpc.solve_lmi(cstr.problem, cstr.x0)
-    assert sol.backend == "clarabel" and sol.status == "optimal"
+    assert sol.backend == "ipm" and sol.status == "optimal"
     assert sol.max_violation <= 1e-7
     assert sol.gamma == sol.eps
     assert abs(sol.eps - PINNED[(0.1, 2.0)]) <= REL_TOL * PINNED[(0.1, 2.0)]

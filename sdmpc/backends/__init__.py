@@ -12,7 +12,20 @@ import importlib
 
 from .base import Backend, BackendUnavailable
 
-__all__ = ["Backend", "BackendUnavailable", "get", "available", "names", "reason", "members"]
+__all__ = ["Backend", "BackendUnavailable", "DEFAULT_BACKEND", "default_members", "get", "available",
+           "names", "reason", "members"]
+
+#: The backend path used wherever none is named: solve_lmi, OnlineMPC, OfflineMPC.build,
+#: bisect_feasible / max_sampling_interval (its members, one after the other), compare
+#: --closed-loop, the CLI and campaigns. Chosen by measurement (benchmarks/default_backend.py on
+#: sdmpc.examples.suite(); table in benchmarks/README.md): the path that certifies the most
+#: suite cases, fastest.
+DEFAULT_BACKEND = "ipm+cvxopt"
+
+
+def default_members() -> tuple:
+    """The names in :data:`DEFAULT_BACKEND`, in the order they are tried."""
+    return tuple(DEFAULT_BACKEND.split("+"))
 
 # name -> (module, class). Each backend's solver code lives in its own module.
 _REGISTRY = {

@@ -23,6 +23,7 @@ from ..formulation.conic import ConicForm
 from ..formulation.dual_repair import dual_anchors
 from ..problem import as_state
 from ..solution import LMISolution, RawResult, make_solution
+from .jit import announce_first_use, first_use_note
 
 __all__ = ["Backend", "BackendUnavailable", "DEFAULT_RELAX_ROWS_ABOVE", "check_state", "STATE_NORM_RANGE"]
 
@@ -73,6 +74,23 @@ class Backend:
     #: whether ``solve(x, max_iter=k)`` caps one solve's iterations (the iteration budget of
     #: OnlineMPC's ``deadline``); the other backends cannot be stopped part-way
     iteration_budget: ClassVar[bool] = False
+    #: whether ``warm_start=True`` changes anything (OnlineMPC turns it on where it does)
+    supports_warm_start: ClassVar[bool] = False
+
+    @classmethod
+    def jit_kernel(cls):
+        """The numba dispatcher compiled on first use, or None (announced by :meth:`solve`)."""
+        return None
+
+    @classmethod
+    def option_names(cls) -> tuple:
+        """The solver options ``setup`` accepts besides :attr:`common_options`."""
+        return ()
+
+    @classmethod
+    def accepts_option(cls, key: str) -> bool:
+        """Whether ``setup(form, key=...)`` is understood (a chain routes options by it)."""
+        return key in cls.common_options or key in cls.option_names()
 
     # ------------------------------------------------------------ availability
     @classmethod
@@ -112,6 +130,10 @@ class Backend:
         self.setup_time = time.perf_counter() - t0
         self._last = {}      # per data id: last (y, Z) for warm starts
 
+    def reset_warm_start(self) -> None:
+        """Forget the previous solves' iterates: the next solve starts cold, as after setup."""
+        self._last.clear()
+
     # ------------------------------------------------------------ to implement
     def _prepare(self, form: ConicForm, options: dict):
         raise NotImplementedError
@@ -149,6 +171,8 @@ class Backend:
         """Solve Theorem 1 at state ``x`` (and, for a nesting form, below ``M_prev``)."""
         t0 = time.perf_counter()
         x = self._check_state(x)
+        kernel = self.jit_kernel()
+        first_use = announce_first_use(self.name, kernel)
         form = self.form
         theta, s = form.theta(x, M_prev)
         h = form.rhs(theta)
@@ -175,4 +199,6 @@ class Backend:
         # seconds in sdmpc's numpy certificates of this call (both forms when the relaxed one was
         # tried first), reported apart from the solver's time and the gain (benchmarks/)
         sol.certificate_time = cert_time
+        if first_use:
+            sol.notes.append(first_use_note(self.name, kernel, sol.wall_time))
         return sol

@@ -1,7 +1,8 @@
 """A chain of backends, ``"clarabel+cvxopt"``: at every solve the next one is tried when the
 previous gave no certified answer.
 
-Each member is set up once on the same ConicForm. A solve returns the first member's
+Each member is set up once on the same ConicForm, with the options it accepts (an option goes to
+every member that accepts it; one that no member accepts is an error). A solve returns the first member's
 solution that is "optimal" or (verified) "infeasible"; if none is, the first certified
 feasible ("inaccurate" with a passing certificate) one, else the last member's answer. The
 solution says which member answered (``sol.backend``) and the chain notes which failed.
@@ -28,18 +29,46 @@ class ChainBackend(Backend):
         why = [f"{m}: {reason(m)}" for m in cls.members if reason(m) is not None]
         return "; ".join(why) or None
 
+    @classmethod
+    def _member_classes(cls):
+        from . import get
+
+        return [get(m) for m in cls.members]
+
+    @classmethod
+    def accepts_option(cls, key):
+        return any(c.accepts_option(key) for c in cls._member_classes())
+
+    @classmethod
+    def route_options(cls, options: dict) -> dict:
+        """{member: its options}: every option goes to each member that accepts it (the common
+        options to all); an option that no member accepts is a ValueError naming it."""
+        classes = cls._member_classes()
+        routed = {m: {} for m in cls.members}
+        for key, value in options.items():
+            takers = [m for m, c in zip(cls.members, classes) if c.accepts_option(key)]
+            if not takers:
+                known = "; ".join(f"{m}: {', '.join(sorted(c.option_names())) or 'see its module'}"
+                                  for m, c in zip(cls.members, classes))
+                raise ValueError(f"option {key!r} is accepted by no member of the chain {cls.name!r} "
+                                 f"(options common to all: {', '.join(cls.common_options)}; {known})")
+            for m in takers:
+                routed[m][key] = value
+        return routed
+
     def __init__(self, form, **options):
         from . import get
 
-        unknown = set(options) - set(self.common_options)
-        if unknown:
-            raise ValueError(f"a backend chain takes only the common options {self.common_options}; "
-                             f"solver options {sorted(unknown)} would be ambiguous (set up the members yourself)")
         t0 = time.perf_counter()
+        routed = self.route_options(options)
         self.form = form
         self.options = options
-        self.solvers = [get(m).setup(form, **options) for m in self.members]
+        self.solvers = [get(m).setup(form, **routed[m]) for m in self.members]
         self.setup_time = time.perf_counter() - t0
+
+    def reset_warm_start(self) -> None:
+        for solver in self.solvers:
+            solver.reset_warm_start()
 
     def solve_conic(self, h):
         return self.solvers[0].solve_conic(h)
@@ -68,4 +97,8 @@ def chain_class(members) -> type:
     members = tuple(members)
     if len(members) < 2:
         raise ValueError(f"a chain needs at least two backends, got {list(members)}")
-    return type(f"Chain[{'+'.join(members)}]", (ChainBackend,), {"name": "+".join(members), "members": members})
+    from . import get
+
+    warm = any(get(m).supports_warm_start for m in members)
+    return type(f"Chain[{'+'.join(members)}]", (ChainBackend,),
+                {"name": "+".join(members), "members": members, "supports_warm_start": warm})

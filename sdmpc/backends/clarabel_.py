@@ -41,6 +41,12 @@ class ClarabelBackend(Backend):
     name = "clarabel"
     modules = ("clarabel",)
 
+    @classmethod
+    def option_names(cls):
+        import clarabel
+
+        return tuple(k for k in dir(clarabel.DefaultSettings()) if not k.startswith("_"))
+
     def _prepare(self, form, options):
         import clarabel
 

@@ -46,6 +46,11 @@ def _symmetric_from_lower(Z: np.ndarray) -> np.ndarray:
 class CvxoptBackend(Backend):
     name = "cvxopt"
     modules = ("cvxopt",)
+    supports_warm_start = True
+
+    @classmethod
+    def option_names(cls):
+        return ("kktsolver", *DEFAULTS)
 
     def _prepare(self, form, options):
         from cvxopt import matrix, solvers, spmatrix

@@ -61,6 +61,12 @@ class CvxpyBackend(Backend):
 
     name = "cvxpy"
     modules = ("cvxpy",)
+    supports_warm_start = True
+
+    @classmethod
+    def accepts_option(cls, key):
+        # the wrapped solver's own options are passed through to ``problem.solve`` unchecked
+        return key not in ("verbose", "enforce_dpp", "ignore_dpp")
 
     def _prepare(self, form, options):
         import cvxpy as cp

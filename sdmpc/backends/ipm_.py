@@ -124,6 +124,15 @@ class IpmBackend(Backend):
     modules = ("numba",)
     iteration_budget = True
     _call_max_iter = None        # this solve's iteration cap (solve(max_iter=...)), else None
+    supports_warm_start = True
+
+    @classmethod
+    def option_names(cls):
+        return tuple(DEFAULTS)
+
+    @classmethod
+    def jit_kernel(cls):
+        return _hsd
 
     # ------------------------------------------------------------------ setup
     def _prepare(self, form, options):

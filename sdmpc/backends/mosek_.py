@@ -52,6 +52,10 @@ class MosekBackend(Backend):
     modules = ("mosek",)
 
     @classmethod
+    def accepts_option(cls, key):
+        return key in cls.common_options or (isinstance(key, str) and key.startswith("MSK_"))
+
+    @classmethod
     def unavailable_reason(cls) -> str | None:
         why = super().unavailable_reason()
         if why is not None:

@@ -56,6 +56,11 @@ SETTINGS = ("verbose", "normalize", "scale", "adaptive_scale", "rho_x", "max_ite
 class ScsBackend(Backend):
     name = "scs"
     modules = ("scs",)
+    supports_warm_start = True
+
+    @classmethod
+    def option_names(cls):
+        return SETTINGS
 
     def _prepare(self, form, options):
         import scs

@@ -221,6 +221,10 @@ class SdpaBackend(Backend):
     name = "sdpa"
     modules = ("sdpap",)
 
+    @classmethod
+    def option_names(cls):
+        return ("preset", "precision", "gmp_site", "polish_dual", *PARAMETERS)
+
     def _prepare(self, form, options):
         preset = options.pop("preset", "tuned")
         precision = options.pop("precision", "double")

@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..backends import DEFAULT_BACKEND
 from ..problem import as_positive
 
 __all__ = ["CampaignSpec", "RunTask", "CONTROLLERS", "run_streams"]
@@ -49,7 +50,7 @@ class CampaignSpec:
 
     example: dict
     controllers: tuple = ("online", "offline")
-    backends: tuple = ("clarabel",)
+    backends: tuple = (DEFAULT_BACKEND,)
     runs: int = 10
     seed: int = 0
     t_final: float = 2.0

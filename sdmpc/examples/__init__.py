@@ -1,4 +1,5 @@
-"""The paper's systems (CSTR, spring-mass) and an open-loop unstable system of our own.
+"""The paper's systems (CSTR, spring-mass), an open-loop unstable system of our own, literature
+plants, seeded random systems and the suite of problems built from them.
 
 Each function returns an :class:`Example`: the validated :class:`~sdmpc.Problem` plus the
 example's initial state ``x0``, its off-line states for Algorithm 1 (rows of an array) and the
@@ -12,7 +13,8 @@ import numpy as np
 
 from ..problem import Problem, as_positive, as_real_array, as_state
 
-__all__ = ["Example", "cstr", "spring_mass", "inverted_pendulum", "EXAMPLES", "get"]
+__all__ = ["Example", "cstr", "spring_mass", "inverted_pendulum", "aircraft_pitch", "cart_pendulum",
+           "dc_servo", "random_system", "suite", "SuiteCase", "EXAMPLES", "get"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,12 +98,18 @@ def inverted_pendulum() -> Example:
                    description="open-loop unstable second-order plant with uncertain gain (sdmpc's own)")
 
 
+from .literature import aircraft_pitch, cart_pendulum, dc_servo  # noqa: E402 (they import Example)
+from .random_systems import random_system  # noqa: E402
+from .suite import SuiteCase, suite  # noqa: E402
+
 #: example name -> factory
-EXAMPLES = {"cstr": cstr, "spring-mass": spring_mass, "inverted-pendulum": inverted_pendulum}
+EXAMPLES = {"cstr": cstr, "spring-mass": spring_mass, "inverted-pendulum": inverted_pendulum,
+            "aircraft-pitch": aircraft_pitch, "cart-pendulum": cart_pendulum, "dc-servo": dc_servo}
 
 
 def get(name: str) -> Example:
-    """An example by name (``"cstr"``, ``"spring-mass"``, ``"inverted-pendulum"``)."""
+    """An example by name (one of :data:`EXAMPLES`: ``"cstr"``, ``"spring-mass"``, ``"inverted-pendulum"``,
+    ``"aircraft-pitch"``, ``"cart-pendulum"``, ``"dc-servo"``)."""
     key = name.lower().replace("_", "-")
     if key not in EXAMPLES:
         raise ValueError(f"unknown example {name!r}; known: {sorted(EXAMPLES)}")

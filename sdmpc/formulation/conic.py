@@ -21,7 +21,11 @@ from .extract import affine_coefficients
 from .lmi import DEFAULT_MARGIN, build_lmis
 from .size import check_size
 
-__all__ = ["ConicForm", "Block", "formulate", "svec_operator"]
+__all__ = ["ConicForm", "Block", "formulate", "svec_operator", "W_MAX"]
+
+#: cap of the (13b) constant 1/||x||^2 (see ConicForm.theta): finite, and its square (block
+#: norms in the certificate) still far from overflow
+W_MAX = 1e100
 
 
 @dataclass(frozen=True)
@@ -113,17 +117,30 @@ class ConicForm:
 
     # ---------------------------------------------------------------- state -> rhs
     def scale_of(self, x) -> float:
-        return float(np.linalg.norm(x))
+        """||x||, computed as a ||x / a|| with a = max |x_i|: no underflow for tiny states
+        (numpy's norm squares the entries and returns 0 below ~1.5e-154)."""
+        x = np.asarray(x, dtype=float).ravel()
+        a = float(np.max(np.abs(x))) if x.size else 0.0
+        return a * float(np.linalg.norm(x / a)) if a > 0 else 0.0
 
     def theta(self, x, M_prev=None) -> tuple[np.ndarray, float]:
-        """Parameter vector (x~, 1/s^2[, M_prev/s^2]) and the scale s = ||x||."""
+        """Parameter vector (x~, w[, M_prev/s^2]) and the scale s = ||x||, with the (13b)
+        constant w = min(1/s^2, W_MAX).
+
+        Capping w is sound: the (13b) block with 1/s^2 is the one with w plus a PSD term, so a
+        point certified with w is feasible for the true constant, and at such states the rows
+        are inactive by many orders of magnitude (the relaxed form answers: s^2 times its
+        normalised solution). It keeps 1/s^2 finite when s^2 underflows.
+        """
         x = np.asarray(x, dtype=float).ravel()
-        s = float(np.linalg.norm(x))
-        parts = [x / s, [1.0 / (s * s)]]
+        s = self.scale_of(x)
+        if not s > 0:
+            raise ValueError("x must be non-zero (its norm is 0)")
+        parts = [x / s, [1.0 / (s * s) if s > W_MAX ** -0.5 else W_MAX]]
         if self.nesting:
             if M_prev is None:
                 raise ValueError("M_prev is required by a form built with nesting=True")
-            parts.append(np.asarray(M_prev, dtype=float).ravel(order="F") / (s * s))
+            parts.append(np.asarray(M_prev, dtype=float).ravel(order="F") / s / s)
         elif M_prev is not None:
             raise ValueError("M_prev given but the form was built without nesting")
         return np.concatenate(parts), s

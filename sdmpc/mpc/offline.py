@@ -144,7 +144,7 @@ class OfflineMPC:
 
     def __init__(self, problem: Problem, states, M, L, N, eps, *, K=None, M_inv=None,
                  certificates: dict | None = None, margin: float = DEFAULT_MARGIN,
-                 scale_delta: bool = True, backend: str = "clarabel", tol: float = MEMBERSHIP_TOL,
+                 scale_delta: bool = True, backend: str | None = None, tol: float = MEMBERSHIP_TOL,
                  outside: str = "raise", backend_options: dict | None = None):
         if not isinstance(problem, Problem):
             raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
@@ -187,7 +187,7 @@ class OfflineMPC:
         self.K = _readonly(K)
         self.margin = float(margin)
         self.scale_delta = bool(scale_delta)
-        self.backend = str(backend)
+        self.backend = _backends.DEFAULT_BACKEND if backend is None else str(backend)
         self.tol = float(tol)
         self.outside = outside
         nan = np.full(n_e, np.nan)
@@ -235,7 +235,7 @@ class OfflineMPC:
 
     # ================================================================ construction
     @classmethod
-    def build(cls, problem: Problem, states, backend: str = "clarabel", *,
+    def build(cls, problem: Problem, states, backend: str | None = None, *,
               margin: float = DEFAULT_MARGIN, scale_delta: bool = True,
               tol: float = MEMBERSHIP_TOL, outside: str = "raise", **options) -> "OfflineMPC":
         """Algorithm 1: solve Theorem 1 at each state with the nesting constraint.
@@ -246,8 +246,9 @@ class OfflineMPC:
         states : array of shape (n_e, n)
             The off-line states x_1, ..., x_{n_e}, outermost first; each must lie strictly
             inside the previous entry's ellipsoid (checked before its solve).
-        backend : str
-            Any name of :func:`sdmpc.backends.available`; ``options`` go to its ``setup``.
+        backend : str or None
+            Any name of :func:`sdmpc.backends.available` or a chain; None:
+            :data:`sdmpc.backends.DEFAULT_BACKEND`. ``options`` go to its ``setup``.
         margin, scale_delta
             As in :func:`sdmpc.formulate` (the nesting block uses the same margin).
         tol, outside
@@ -282,6 +283,7 @@ class OfflineMPC:
             raise ValueError(f"tol must be a finite number >= 0, got {tol!r}")
 
         t0 = time.perf_counter()
+        backend = _backends.DEFAULT_BACKEND if backend is None else backend
         backend_cls = _backends.get(backend)
         # two forms, each built and set up once: entry 0 has no nesting block (the paper's
         # "ignored for i = 1"), every later entry the block M_prev - M >= margin I

@@ -90,9 +90,10 @@ class OnlineMPC:
     Parameters
     ----------
     problem : Problem
-    backend : str, Backend subclass or set-up Backend
-        A backend name (``sdmpc.backends.available()``), a backend class, or a solver already
-        set up for this problem's form (then ``options`` must be empty).
+    backend : str, Backend subclass, set-up Backend or None
+        A backend name (``sdmpc.backends.available()``) or chain, a backend class, or a solver
+        already set up for this problem's form (then ``options`` must be empty); None:
+        :data:`sdmpc.backends.DEFAULT_BACKEND`.
     deadline : float or None
         Seconds per step (see the module docstring): a solve that runs past it is stopped
         (``ipm``) or its late result discarded (other backends), and the previous (K, P) is kept
@@ -100,7 +101,9 @@ class OnlineMPC:
     **options
         ``margin``, ``scale_delta``, ``max_memory``, ``max_seconds`` (the size guard) go to
         :func:`sdmpc.formulate`; the rest to the backend's
-        ``setup`` (solver options, ``relax_rows_above``, ``warm_start``).
+        ``setup`` (solver options, ``relax_rows_above``, ``warm_start``). ``warm_start``
+        defaults to True for backends that support it (each solve starts from the previous
+        one's iterate; :meth:`reset` forgets it).
 
     The controller protocol: ``u = ctrl(x)``, ``ctrl.reset()``, ``ctrl.records`` (one dict per
     call with ``k, x, u, eps`` (this solve's, nan if none), ``gamma`` (the bound of the (K, P)
@@ -114,7 +117,7 @@ class OnlineMPC:
     ``deadline_missed`` (the solve ended after the deadline), ``notes``).
     """
 
-    def __init__(self, problem: Problem, backend="clarabel", *, deadline=None, **options):
+    def __init__(self, problem: Problem, backend=None, *, deadline=None, **options):
         if not isinstance(problem, Problem):
             raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
         self.problem = problem
@@ -130,6 +133,8 @@ class OnlineMPC:
             self.solver = backend
             self.form = backend.form
         else:
+            if backend is None:
+                backend = _backends.DEFAULT_BACKEND
             if isinstance(backend, str):
                 cls = _backends.get(backend)
             elif isinstance(backend, type) and issubclass(backend, Backend):
@@ -139,6 +144,8 @@ class OnlineMPC:
                                  f"Backend subclass or a set-up Backend, got {backend!r}")
             form_opts = {k: options.pop(k) for k in ("margin", "scale_delta", "max_memory", "max_seconds")
                          if k in options}
+            if cls.supports_warm_start:
+                options.setdefault("warm_start", True)
             self.form = formulate(problem, **form_opts)
             self.solver = cls.setup(self.form, **options)
         self.backend = self.solver.name
@@ -146,7 +153,10 @@ class OnlineMPC:
 
     # ------------------------------------------------------------------ protocol
     def reset(self) -> None:
-        """Forget the records and the (K, P) in force: the next call is a first solve again."""
+        """Forget the records, the (K, P) in force and the backend's warm-start iterate: the
+        next call is a first solve again, exactly as after construction (so a controller reused
+        across runs gives the same run whatever ran before)."""
+        self.solver.reset_warm_start()
         self.records: list = []
         self.K = None
         self.P = None

@@ -1,0 +1,305 @@
+"""Which backend path certifies the most suite problems, fastest: the measurement behind
+``sdmpc.backends.DEFAULT_BACKEND``.
+
+Run: ``python benchmarks/default_backend.py [--backends ipm,clarabel,...] [--json out.json]``.
+Every backend is set up once per suite problem (``sdmpc.examples.suite()``: 24 problems, six
+states each) and solved cold at each state. A solve counts as *certified* when its status is
+"optimal" or a verified "infeasible". The table gives per backend the certified count, the
+median solve time (wall time of ``solver.solve``: solver plus sdmpc's certificate), and apart
+from it the first solve of the process (which for ``ipm`` loads or compiles the numba kernel).
+Chain rows (``a+b``) are composed from the members' solves of the same run: the answer of the
+first member that certifies, time = the members' times up to it — exactly what the chain does.
+
+``--budget S``: after a backend spent more than S seconds on one problem, its remaining states
+of that problem are not measured (reported as "skipped"); the slow first-order and front-end
+backends (scs, cvxpy) are measured at x0 only (``--x0-only``).
+
+``--closed-loop``: for each problem with a certified start, the on-line MPC with the default
+backend (warm-started) runs 20 delta_max from x0 (from edge-in when x0 is infeasible) and every
+state of its loop is counted.
+
+``--regenerate-states`` rewrites ``sdmpc/examples/suite_states.json`` (the states of the suite)
+with the chain given by ``--state-backend`` (default: the default backend).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import sdmpc
+from sdmpc.examples.suite import STATE_LABELS, suite, suite_examples
+
+ROOT = Path(__file__).resolve().parents[1]
+STATES_FILE = ROOT / "sdmpc" / "examples" / "suite_states.json"
+#: options of the measured backends: SCS's own cap would run ~25 s per non-converging solve
+OPTIONS = {"scs": {"max_iters": 5000}}
+
+
+def certified(sol) -> bool:
+    return sol.status in ("optimal", "infeasible")
+
+
+# ----------------------------------------------------------------------------- states
+def _verdict(solver, x):
+    sol = solver.solve(x)
+    if sol.certificate is not None and sol.certificate.feasible:
+        return "feasible"
+    return "infeasible" if sol.status == "infeasible" else "unknown"
+
+
+def edge_bracket(solver, x0, rtol=1e-3):
+    """(t_lo, t_hi): t_lo x0 certified feasible, t_hi x0 not (log bisection in [1e-4, 1e4])."""
+    if _verdict(solver, x0) == "feasible":
+        lo, hi = 1.0, None
+        t = 2.0
+        while t <= 1e4:
+            if _verdict(solver, t * x0) == "feasible":
+                lo, t = t, 2 * t
+            else:
+                hi = t
+                break
+        if hi is None:
+            return lo, None
+    else:
+        hi, lo = 1.0, None
+        t = 0.5
+        while t >= 1e-4:
+            if _verdict(solver, t * x0) == "feasible":
+                lo = t
+                break
+            hi, t = t, t / 2
+        if lo is None:
+            return None, hi
+    while hi - lo > rtol * lo:
+        mid = float(np.sqrt(lo * hi))
+        if _verdict(solver, mid * x0) == "feasible":
+            lo = mid
+        else:
+            hi = mid
+    return lo, hi
+
+
+def regenerate_states(backend: str) -> None:
+    from sdmpc.sim import RandomVertices, UniformSampling, simulate
+
+    out, how = {}, {}
+    for kind, ex in suite_examples():
+        t0 = time.perf_counter()
+        p = ex.problem
+        solver = sdmpc.backends.get(backend).setup(sdmpc.formulate(p))
+        lo, hi = edge_bracket(solver, ex.x0)
+        states = {"x0": ex.x0}
+        if lo is not None:
+            states["edge-in"] = 0.99 * lo * ex.x0
+        if hi is not None:
+            states["edge-out"] = 1.01 * hi * ex.x0
+        start = ex.x0 if lo is not None and lo >= 1.0 else states.get("edge-in")
+        direction = ex.x0
+        if start is not None:
+            ctrl = sdmpc.OnlineMPC(p, backend=backend)
+            simulate(p, ctrl, start, t_final=20 * p.delta_max,
+                     sampling=UniformSampling(ex.delta_min or 0.5 * p.delta_max, p.delta_max),
+                     uncertainty=RandomVertices(), seed=0)
+            xs = [r["x"] for r in ctrl.records]
+            states["loop-2"] = xs[min(2, len(xs) - 1)]
+            states["loop-end"] = xs[-1]
+            direction = xs[-1]
+        states["tiny"] = 1e-10 * direction / np.linalg.norm(direction)
+        out[ex.name] = {k: [float(v) for v in np.asarray(x)] for k, x in states.items()}
+        how[ex.name] = {"t_lo": lo, "t_hi": hi, "seconds": round(time.perf_counter() - t0, 2)}
+        print(f"{ex.name:34s} edge bracket [{lo}, {hi}]  {time.perf_counter() - t0:.1f} s", flush=True)
+    doc = {"provenance": (f"python benchmarks/default_backend.py --regenerate-states --state-backend {backend}, "
+                          f"{datetime.date.today()}: edge bracket by certified log-bisection along x0 "
+                          f"(rtol 1e-3), closed loop: OnlineMPC({backend}) from x0 (edge-in when x0 is "
+                          "infeasible), UniformSampling(delta_min, delta_max), RandomVertices, seed 0, "
+                          "20 delta_max"),
+           "brackets": how, "states": out}
+    STATES_FILE.write_text(json.dumps(doc, indent=1) + "\n")
+    print(f"wrote {STATES_FILE}")
+
+
+# ----------------------------------------------------------------------------- measurement
+def measure(backends, budget: float, x0_only: tuple) -> dict:
+    """{backend: {(case, label): record}} of cold solves; record None = skipped."""
+    cases = suite()
+    results = {b: {} for b in backends}
+    first = {}
+    for case in cases:
+        form = sdmpc.formulate(case.problem)
+        for b in backends:
+            t_case = 0.0
+            try:
+                solver = sdmpc.backends.get(b).setup(form, **OPTIONS.get(b, {}))
+            except Exception as exc:
+                for label in case.states:
+                    results[b][(case.name, label)] = {"status": "error", "error": str(exc)}
+                continue
+            for label, x in case.states.items():
+                key = (case.name, label)
+                if t_case > budget or (b in x0_only and label != "x0"):
+                    results[b][key] = None
+                    continue
+                t0 = time.perf_counter()
+                sol = solver.solve(x)
+                dt = time.perf_counter() - t0
+                t_case += dt
+                if b not in first:
+                    first[b] = dt
+                    rec_first = True
+                else:
+                    rec_first = False
+                results[b][key] = {"status": sol.status, "eps": float(sol.eps), "time": dt, "first": rec_first,
+                                   "backend": sol.backend, "max_violation": float(sol.max_violation),
+                                   "gap": sol.gap, "dual_residual": sol.dual_residual}
+            print(f"  {case.name:34s} {b:10s} {t_case:8.2f} s  "
+                  + " ".join((r or {"status": "-"})["status"][:4] for k, r in results[b].items() if k[0] == case.name),
+                  flush=True)
+    return {"results": results, "first": first}
+
+
+def chain_row(members, results):
+    """The chain's records composed from its members' records of the same states."""
+    out = {}
+    for key in results[members[0]]:
+        recs = [results[m].get(key) for m in members]
+        if any(r is None for r in recs):
+            out[key] = None
+            continue
+        t, chosen = 0.0, None
+        for r in recs:
+            t += r.get("time", 0.0)
+            if r["status"] in ("optimal", "infeasible"):
+                chosen = r
+                break
+        chosen = dict(chosen or recs[-1])
+        chosen["time"] = t
+        out[key] = chosen
+    return out
+
+
+def table(results, first, everyone_keys):
+    rows = []
+    for b, recs in results.items():
+        done = {k: r for k, r in recs.items() if r is not None}
+        times = [r["time"] for r in done.values() if "time" in r and not r.get("first")]
+        n_cert = sum(1 for r in done.values() if r["status"] in ("optimal", "infeasible"))
+        missed = sorted(k for k in everyone_keys if k in done and done[k]["status"] not in ("optimal", "infeasible"))
+        rows.append({"backend": b, "measured": len(done), "certified": n_cert,
+                     "optimal": sum(1 for r in done.values() if r["status"] == "optimal"),
+                     "infeasible": sum(1 for r in done.values() if r["status"] == "infeasible"),
+                     "inaccurate": sum(1 for r in done.values() if r["status"] == "inaccurate"),
+                     "failed": sum(1 for r in done.values() if r["status"] in ("failed", "error")),
+                     "median_ms": 1e3 * statistics.median(times) if times else float("nan"),
+                     "first_s": first.get(b), "missed": [f"{c}@{s}" for c, s in missed]})
+    return rows
+
+
+def closed_loops(backend: str) -> list:
+    from sdmpc.sim import RandomVertices, UniformSampling, simulate
+
+    rows = []
+    for case in suite():
+        p, ex = case.problem, case.example
+        start = case.states["x0"] if "loop-2" in case.states else None
+        if start is None:
+            rows.append({"case": case.name, "steps": 0, "note": "no certified start"})
+            continue
+        ctrl = sdmpc.OnlineMPC(p, backend=backend)
+        try:
+            ctrl(start)
+        except Exception:
+            start = case.states["edge-in"]
+        ctrl.reset()
+        t0 = time.perf_counter()
+        traj = simulate(p, ctrl, start, t_final=20 * p.delta_max,
+                        sampling=UniformSampling(ex.delta_min or 0.5 * p.delta_max, p.delta_max),
+                        uncertainty=RandomVertices(), seed=1)
+        recs = ctrl.records
+        rows.append({"case": case.name, "steps": len(recs),
+                     "optimal": sum(1 for r in recs if r["status"] == "optimal"),
+                     "fallbacks": ctrl.n_fallbacks, "J": float(traj.cost), "gamma0": float(recs[0]["gamma"]),
+                     "max_constraint": float(traj.max_constraint),
+                     "median_ms": 1e3 * statistics.median(r["time"] for r in recs),
+                     "seconds": time.perf_counter() - t0})
+        print(f"  loop {case.name:34s} {rows[-1]}", flush=True)
+    return rows
+
+
+def report(raw: dict, chains: str) -> dict:
+    """The table (printed) and its rows from the raw records of one or more runs."""
+    base = {b: {tuple(k.split("@", 1)): r for k, r in recs.items()} for b, recs in raw["results"].items()}
+    results = dict(base)
+    for ch in chains.split(","):
+        members = ch.split("+")
+        if all(x in base for x in members):
+            results[ch] = chain_row(members, base)
+    keys = set()
+    for recs in base.values():
+        keys |= {k for k, r in recs.items() if r is not None and r["status"] in ("optimal", "infeasible")}
+    rows = table(results, raw["first"], keys)
+    n_states = len(next(iter(base.values())))
+    print(f"\n{n_states} states of {len(suite())} problems; certified by some backend: {len(keys)}")
+    print(f"{'backend':22s} {'measured':>8s} {'certified':>9s} {'opt':>4s} {'inf':>4s} {'inacc':>5s} {'fail':>4s} "
+          f"{'median ms':>10s} {'first s':>8s}  missed (certified elsewhere)")
+    for r in rows:
+        first = "" if r["first_s"] is None else f"{r['first_s']:.2f}"
+        print(f"{r['backend']:22s} {r['measured']:8d} {r['certified']:9d} {r['optimal']:4d} {r['infeasible']:4d} "
+              f"{r['inaccurate']:5d} {r['failed']:4d} {r['median_ms']:10.1f} {first:>8s}  "
+              f"{', '.join(r['missed'][:8])}{' ...' if len(r['missed']) > 8 else ''}")
+    return {"rows": rows, "certified_somewhere": sorted(f"{c}@{s}" for c, s in keys)}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--backends", default=None, help="comma list (default: every available backend)")
+    ap.add_argument("--chains", default="ipm+cvxopt,ipm+clarabel,clarabel+cvxopt,ipm+clarabel+cvxopt,"
+                                        "ipm+cvxopt+clarabel,ipm+sdpa,ipm+sdpa+cvxopt")
+    ap.add_argument("--budget", type=float, default=60.0)
+    ap.add_argument("--x0-only", default="scs,cvxpy")
+    ap.add_argument("--json", default=None, help="write the raw records (and the table) here")
+    ap.add_argument("--merge", nargs="+", default=None, metavar="RAW.json",
+                    help="no solving: the table of the raw records of earlier runs (other backends each)")
+    ap.add_argument("--closed-loop", action="store_true")
+    ap.add_argument("--regenerate-states", action="store_true")
+    ap.add_argument("--state-backend", default=sdmpc.backends.DEFAULT_BACKEND)
+    args = ap.parse_args()
+    if args.regenerate_states:
+        regenerate_states(args.state_backend)
+        return 0
+    if args.merge:
+        raw = {"results": {}, "first": {}}
+        for path in args.merge:
+            part = json.loads(Path(path).read_text())
+            raw["results"].update(part["raw"]["results"])
+            raw["first"].update(part["raw"]["first"])
+        doc = {"raw": raw, **report(raw, args.chains)}
+        if args.json:
+            Path(args.json).write_text(json.dumps(doc, indent=1, default=float))
+        return 0
+    avail = sdmpc.backends.available()
+    backends = [b for b in (args.backends.split(",") if args.backends else avail) if b in avail]
+    print(f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.machine()}, "
+          f"python {platform.python_version()}, backends {backends}", flush=True)
+    doc = {}
+    if backends:
+        m = measure(backends, args.budget, tuple(args.x0_only.split(",")))
+        raw = {"results": {b: {f"{c}@{s}": r for (c, s), r in recs.items()} for b, recs in m["results"].items()},
+               "first": m["first"]}
+        doc = {"raw": raw, **report(raw, args.chains)}
+    if args.closed_loop:
+        doc["closed_loop"] = closed_loops(sdmpc.backends.DEFAULT_BACKEND)
+    if args.json:
+        Path(args.json).write_text(json.dumps(doc, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
