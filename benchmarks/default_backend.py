@@ -87,11 +87,13 @@ def edge_bracket(solver, x0, rtol=1e-3):
     return lo, hi
 
 
-def regenerate_states(backend: str) -> None:
+def regenerate_states(backend: str, only=None, path=STATES_FILE) -> None:
     from sdmpc.sim import RandomVertices, UniformSampling, simulate
 
     out, how = {}, {}
     for kind, ex in suite_examples():
+        if only and ex.name not in only:
+            continue
         t0 = time.perf_counter()
         p = ex.problem
         solver = sdmpc.backends.get(backend).setup(sdmpc.formulate(p))
@@ -122,8 +124,8 @@ def regenerate_states(backend: str) -> None:
                           "infeasible), UniformSampling(delta_min, delta_max), RandomVertices, seed 0, "
                           "20 delta_max"),
            "brackets": how, "states": out}
-    STATES_FILE.write_text(json.dumps(doc, indent=1) + "\n")
-    print(f"wrote {STATES_FILE}")
+    Path(path).write_text(json.dumps(doc, indent=1) + "\n")
+    print(f"wrote {path}")
 
 
 # ----------------------------------------------------------------------------- measurement
@@ -270,9 +272,11 @@ def main() -> int:
     ap.add_argument("--closed-loop", action="store_true")
     ap.add_argument("--regenerate-states", action="store_true")
     ap.add_argument("--state-backend", default=sdmpc.backends.DEFAULT_BACKEND)
+    ap.add_argument("--only", default=None, help="--regenerate-states: these problems only (comma list)")
+    ap.add_argument("--states-out", default=str(STATES_FILE), help="--regenerate-states: output file")
     args = ap.parse_args()
     if args.regenerate_states:
-        regenerate_states(args.state_backend)
+        regenerate_states(args.state_backend, args.only and args.only.split(","), args.states_out)
         return 0
     if args.merge:
         raw = {"results": {}, "first": {}}
