@@ -171,17 +171,21 @@ def chain_row(members, results):
     """The chain's records composed from its members' records of the same states."""
     out = {}
     for key in results[members[0]]:
-        recs = [results[m].get(key) for m in members]
-        if any(r is None for r in recs):
-            out[key] = None
-            continue
-        t, chosen = 0.0, None
-        for r in recs:
+        t, chosen, last, skipped = 0.0, None, None, False
+        for m in members:
+            r = results[m].get(key)
+            if r is None:          # a member not measured here: the chain's answer is unknown
+                skipped = True
+                break
             t += r.get("time", 0.0)
+            last = r
             if r["status"] in ("optimal", "infeasible"):
                 chosen = r
                 break
-        chosen = dict(chosen or recs[-1])
+        if skipped:
+            out[key] = None
+            continue
+        chosen = dict(chosen or last)
         chosen["time"] = t
         out[key] = chosen
     return out
