@@ -43,10 +43,6 @@ STATES_FILE = ROOT / "sdmpc" / "examples" / "suite_states.json"
 OPTIONS = {"scs": {"max_iters": 5000}}
 
 
-def certified(sol) -> bool:
-    return sol.status in ("optimal", "infeasible")
-
-
 # ----------------------------------------------------------------------------- states
 def _verdict(solver, x):
     sol = solver.solve(x)
