@@ -146,14 +146,14 @@ def test_offline_build(cstr):
 
 @pytest.mark.xfail(strict=True, reason=IPM_DUAL)
 def test_closed_loop_on_unstable_example_matches_clarabel(pendulum):
-    """OnlineMPC with ipm (warm-started) on the open-loop unstable example: every step
+    """OnlineMPC with ipm (warm-started by default) on the open-loop unstable example: every step
     certified, the same realised cost as with clarabel, and fewer iterations than cold."""
     from sdmpc.mpc import OnlineMPC
     from sdmpc.sim import RandomVertices, UniformSampling, simulate
 
     p = pendulum.problem
     runs = {}
-    for name, opts in (("clarabel", {}), ("ipm", {"warm_start": True}), ("ipm-cold", {})):
+    for name, opts in (("clarabel", {}), ("ipm", {}), ("ipm-cold", {"warm_start": False})):
         ctrl = OnlineMPC(p, backend=name.split("-")[0], **opts)
         traj = simulate(p, ctrl, pendulum.x0, t_final=1.0, uncertainty=RandomVertices(),
                         sampling=UniformSampling(pendulum.delta_min, p.delta_max), seed=1)

@@ -126,13 +126,23 @@ SMALL = [n for n in PINS if n.startswith(("random-n2", "random-n3", "inverted", 
 @pytest.mark.parametrize("name", SMALL)
 def test_default_certifies_the_states_some_backend_certifies(name, cases, forms):
     """Every state of these problems that some backend certified in the provenance run (all
-    but the edge states listed) is certified by the default path."""
+    but the edge states listed) is certified by the default path. The provenance run's
+    "infeasible" was a verified Farkas ray (the rule before the exact proofs landed): today that
+    is "infeasible" when proved exactly, else "no_point_within_radius" with the ray verified —
+    as at random-n2-m1-v1's edge states, which are feasible with unknowns beyond radius 1e6."""
     uncertified = {"cstr": {"edge-in", "edge-out"}, "dc-servo": {"edge-in", "edge-out"}}
     solver = sdmpc.backends.get(DEFAULT_BACKEND).setup(_form(forms, cases, name))
     for label, x in cases[name].states.items():
         if label in uncertified.get(name, ()):
             continue
         sol = solver.solve(x)
+        if sol.status == "no_point_within_radius" or (sol.status == "inaccurate" and label.startswith("edge")):
+            # a radius-bounded ray, or a certified feasible point with unknowns beyond that radius
+            # (random-n2-m1-v1 edge-out: ipm eps = 2.2e10, certificate passes)
+            ray = sol.farkas is not None and sol.farkas.verified
+            feasible = sol.certificate is not None and sol.certificate.feasible
+            assert label.startswith("edge") and (ray or feasible), (name, label, sol.notes)
+            continue
         assert sol.status in ("optimal", "infeasible"), (name, label, sol.summary(), sol.notes)
         if label == "tiny" and sol.status == "optimal":
             assert sol.relaxed and np.isfinite(sol.eps)
