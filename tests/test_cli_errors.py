@@ -115,7 +115,7 @@ CASES = [
     ("--seed -1", SIM + ["--seed", "-1"], 2, "argument --seed: invalid non-negative integer value: '-1'"),
     ("compare --state nan,1", CMP + ["--state", "nan,1"], 2, "--state must be finite numbers, got 'nan,1'"),
     ("compare --state 0,0", CMP + ["--state", "0,0"], 2, "x must be non-zero"),
-    ("compare --state 1e-300,0", CMP + ["--state", "1e-300,0"], 2, "has norm 1e-300, outside [1e-150, 1e+150]"),
+    ("compare --state 1e300,0", CMP + ["--state", "1e300,0"], 2, "has norm 1e+300, outside [4.94066e-324, 1e+150]"),
     ("--closed-loop --t-final -1", CMP + ["--closed-loop", "--t-final", "-1"], 2, "--t-final: t_final must be a finite positive"),
     ("--closed-loop --t-final 1e-300", CMP + ["--closed-loop", "--t-final", "1e-300"], 2, "end tolerance"),
     ("--closed-loop --sampling uniform:0.2,0.3", LOOP + ["--sampling", "uniform:0.2,0.3"], 2,
@@ -127,7 +127,8 @@ CASES = [
     # the run finds an infeasible or uncertified problem: exit 1, one line
     ("simulate --x0 0,0", SIM + ["--x0", "0,0"], 0, "ratio = n/a"),
     ("simulate --example spring-mass", ["simulate", "--example", "spring-mass", "--t-final", "0.2"], 1,
-     "sdmpc simulate: failed: the first solve of Theorem 1 at x = [0.5, 0.7, 0. , 0. ] gave no certified solution"),
+     # the default path (ipm, then cvxopt) proves the paper's spring-mass infeasible at x0
+     "sdmpc simulate: failed: Theorem 1 is infeasible at the initial state x = [0.5, 0.7, 0. , 0. ]"),
     ("offline build --example spring-mass", ["offline", "build", "--example", "spring-mass", "--out", "{d}/sm.npz"], 1,
      "sdmpc offline build: failed: step 0 of Algorithm 1"),
     ("offline build infeasible first state", ["offline", "build", "--problem", "{d}/inf_states.json", "--out", "{d}/i.npz"], 1,
@@ -222,8 +223,8 @@ LIBRARY = [
      "t_final must be a finite positive number of seconds"),
     ("simulate(t_final=1e-300)", lambda: sdmpc.simulate(_problem(), lambda x: [0.0], [1.0, 0.0], 1e-300), ValueError,
      "end tolerance"),
-    ("solve at a state of norm 1e-300", lambda: sdmpc.solve_lmi(_problem(), [1e-300, 0.0]), ValueError,
-     "has norm 1e-300, outside [1e-150, 1e+150]"),
+    ("solve at a state of norm 1e300", lambda: sdmpc.solve_lmi(_problem(), [1e300, 0.0]), ValueError,
+     "has norm 1e+300, outside [4.94066e-324, 1e+150]"),
     ("check_state near the float maximum", lambda: check_state([1.0, 1.7976931348623157e308], 2), ValueError,
      "has norm 1.8e+308"),
 ]

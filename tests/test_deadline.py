@@ -42,7 +42,7 @@ def test_missed_deadline_keeps_previous_gain(pendulum):
 def test_iteration_budget_from_measured_time(pendulum):
     """The budget is (deadline - overhead) / time per iteration of the previous solve(s)."""
     p = pendulum.problem
-    ctrl = OnlineMPC(p, backend="ipm")
+    ctrl = OnlineMPC(p, backend="ipm", warm_start=False)     # cold: iteration counts as measured
     ctrl(pendulum.x0)
     r0 = ctrl.records[0]
     per_iteration = r0["solve_time"] / r0["iterations"]

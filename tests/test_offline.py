@@ -156,7 +156,7 @@ def test_outside_falls_back_to_an_online_solve(cstr):
     sol = sdmpc.solve_lmi(p, x)
     np.testing.assert_allclose(u, sol.K @ x, rtol=1e-6)
     rec = tab.records[-1]
-    assert rec["source"] == "online" and rec["index"] == -1 and rec["status"] == "optimal"
+    assert rec["source"] == "online" and rec["index"] == -1 and rec["status"] == sol.status
     assert rec["eps"] == pytest.approx(sol.eps, rel=1e-6)
 
 

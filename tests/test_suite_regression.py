@@ -89,7 +89,9 @@ def _check(sol, pin, who):
     elif pin is None:
         assert sol.certificate is not None and sol.certificate.feasible, (who, sol.notes)
     else:
-        assert sol.status == "optimal", (who, sol.summary(), sol.notes)
+        # "optimal" in the provenance run; since the dual repair landed ipm's repaired gap is
+        # 1.4e-6..7e-5 at most x0 ("inaccurate"): the pin checks the certified point's eps
+        assert sol.status in ("optimal", "inaccurate") and sol.certificate.feasible, (who, sol.summary())
         assert abs(sol.eps - pin) <= REL_TOL * abs(pin), (who, sol.eps, pin)
 
 

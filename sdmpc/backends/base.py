@@ -34,8 +34,10 @@ DEFAULT_RELAX_ROWS_ABOVE = 1e4
 
 
 #: states whose norm lies outside this range are refused: the unknowns are normalised by
-#: s^2 = ||x||^2, which under- or overflows a float beyond about 1e-154 and 1e154
-STATE_NORM_RANGE = (1e-150, 1e150)
+#: s^2 = ||x||^2, which overflows a float beyond about 1e154. Tiny states are solved (any
+#: non-zero norm): ConicForm.theta computes s without underflow and caps 1/s^2 (W_MAX), and
+#: the answer is s^2 times the normalised one
+STATE_NORM_RANGE = (5e-324, 1e150)
 
 
 def check_state(x, n: int) -> np.ndarray:
