@@ -151,7 +151,8 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
     best = min(feasible) if feasible else None
     for r in rows:
         if best is not None and r["eps"] is not None:
-            r["rel_dev"] = (r["eps"] - best) / abs(best)
+            # eps underflows to 0 at states of norm below ~1e-162 (eps = s^2 eps~): no ratio then
+            r["rel_dev"] = (r["eps"] - best) / abs(best) if best != 0 else float("nan")
     return BackendComparison(x=x, rows=rows, best_eps=best,
                              formulate_time=formulate_time, options=options)
 
