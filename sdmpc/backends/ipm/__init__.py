@@ -46,6 +46,7 @@ import numpy as np
 from ...formulation.dual_repair import anchors_for, dual_anchors
 from ...solution import RawResult
 from ..base import Backend
+from ..jit import announce_first_use, first_use_note
 from . import kernel
 from .data import DEFAULTS, KernelData, prepare
 from .profile import profile_iteration
@@ -102,14 +103,28 @@ class IpmBackend(Backend):
     name = "ipm"
     modules = ("numba",)
     iteration_budget = True
+    supports_warm_start = True
     _call_max_iter = None        # this solve's iteration cap (solve(max_iter=...)), else None
+
+    @classmethod
+    def option_names(cls):
+        return tuple(DEFAULTS)
+
+    @classmethod
+    def jit_kernel(cls):
+        return kernel.hsd
 
     def __init__(self, form, **options):
         self.compile_time = 0.0
         self._threads = None
+        self._compile_note = None
         super().__init__(form, **options)
-        # the kernel is loaded (or compiled) outside setup_time and every solve's time
+        # the kernel is loaded (or compiled) outside setup_time and every solve's time; the
+        # first use in a process says so on stderr and in its first solution's notes
+        first_use = announce_first_use(self.name, kernel.hsd)
         self.compile_time = load_kernel(self._data)
+        if first_use:
+            self._compile_note = first_use_note(self.name, kernel.hsd, self.compile_time)
         threads = self._data.opts["threads"]
         if threads is not None and (self._data.uses_blas or (self._data_relaxed is not None
                                                              and self._data_relaxed.uses_blas)):
@@ -136,6 +151,11 @@ class IpmBackend(Backend):
         """:meth:`Backend.solve`; ``max_iter`` (an integer >= 1) caps this call's iterations
         below the option ``max_iter`` (OnlineMPC's ``deadline`` sets it per step). A solve
         stopped by it returns its best iterate, which the certificate judges as always."""
+        if self._compile_note is not None:
+            note, self._compile_note = self._compile_note, None
+            sol = self.solve(x, M_prev=M_prev, max_iter=max_iter)
+            sol.notes.append(note)
+            return sol
         if max_iter is None:
             return super().solve(x, M_prev=M_prev)
         if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
