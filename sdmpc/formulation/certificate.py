@@ -212,7 +212,7 @@ def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None, *,
         anchors = anchors_for(dual_anchors(dform), h[idx])
         if not anchors:
             continue
-        rep = repair_dual(dform, Z[idx], anchors, h[idx])
+        rep = repair_dual(dform, Z[idx], anchors, h[idx], enough=(cy, TOL_GAP))
         Zr = form.pad_from_relaxed(rep.Z) if rel else rep.Z
         # relative to |eps~| itself (> 0 at every x != 0; a zero objective cannot be certified)
         gap = abs(cy + float(h @ Zr)) / abs(cy) if cy != 0 else np.inf

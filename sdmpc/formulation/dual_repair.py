@@ -415,11 +415,13 @@ def _measure(form, Zr, abs_GT):
     return residual, float(rel.min())
 
 
-def repair_dual(form, Z: np.ndarray, anchors: list, h: np.ndarray) -> DualRepair:
+def repair_dual(form, Z: np.ndarray, anchors: list, h: np.ndarray, enough=None) -> DualRepair:
     """Repair the solver's dual ``Z`` (stacked full blocks of ``form``) for the right-hand side
     ``h``; see the module docstring. Every candidate is an exactly feasible dual in exact
     arithmetic; the one with the best bound ``-<h, Z>`` among those that pass the check is
-    kept (any of them is valid)."""
+    kept (any of them is valid). ``enough = (primal objective, relative tolerance)``: when the
+    cheap candidates already close the gap to that tolerance, the face candidate (whose cost
+    grows like unknowns^2 x the blocks' entries) is not tried."""
     W = _blocks(form, Z)
     nb = len(form.blocks)
     Zsym = _stack(form, W)
@@ -452,6 +454,10 @@ def repair_dual(form, Z: np.ndarray, anchors: list, h: np.ndarray) -> DualRepair
     bound, D, t, anchor = best
     Zr = (1.0 - t) * (Zc if D is None else Zsym + D) + t * anchor.Z
     residual, min_eig = _measure(form, Zr, anchor.abs_GT)
+    if (enough is not None and residual <= DUAL_ROUNDING and -min_eig <= DUAL_ROUNDING
+            and abs(enough[0] - bound) <= enough[1] * abs(enough[0])):
+        return DualRepair(Z=Zr, weight=t, residual=residual, violation=max(0.0, -min_eig), min_eig=min_eig,
+                          raw_residual=raw_res, raw_violation=float(raw_viol.max()))
     # the face of the solver's Z (complementary slackness): a candidate only where it passes
     # the check and bounds better
     seen = []
