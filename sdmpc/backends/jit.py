@@ -13,7 +13,8 @@ __all__ = ["announce_first_use", "first_use_note"]
 
 def announce_first_use(name: str, kernel) -> bool:
     """True (and a message on stderr) if ``kernel`` is not loaded yet in this process."""
-    if kernel is None or kernel.signatures:
+    # a plain function (NUMBA_DISABLE_JIT=1: the kernel runs as Python) has nothing to load
+    if kernel is None or getattr(kernel, "signatures", True):
         return False
     sys.stderr.write(f"sdmpc: the {name} backend loads its numba kernel now; the first use in an "
                      f"environment compiles it (about 30-60 s, once; cached afterwards)\n")
