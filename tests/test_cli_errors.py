@@ -255,7 +255,7 @@ def test_messages_are_not_rich_markup():
     # "[nan, 1.0]" and "[bold]" are data: the table library must print them as they are
     from rich.console import Console
 
-    from sdmpc.cli import _print_reason, _print_rows
+    from sdmpc.cli.output import _print_reason, _print_rows
 
     buf = io.StringIO()
     console = Console(file=buf, width=200)

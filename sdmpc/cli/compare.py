@@ -1,0 +1,226 @@
+"""``sdmpc compare``: Theorem 1 solved by several backends side by side, ``--baseline``, and
+``--closed-loop``."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+
+from .inputs import (EXIT_OK, EXIT_PROBLEM, UsageError, _add_source, _backend_names, _backend_options, _load,
+                     _positive_int, _sampling, _seed, _t_final, _vector)
+from .output import _console, _console_err, _fmt, _print_reason, _print_rows, _write_text
+
+
+def _load_baseline(args, ex, x):
+    """``--baseline``: the saved run, checked against this problem and state before any solve."""
+    from ..analysis.baseline import BaselineMismatch, load_comparison, same_run
+
+    if args.baseline is None:
+        if args.rtol is not None:
+            raise UsageError("--rtol is the tolerance of --baseline: give --baseline FILE too")
+        return None
+    if args.rtol is not None and not (math.isfinite(args.rtol) and args.rtol >= 0):
+        raise UsageError(f"--rtol must be a finite number >= 0, got {args.rtol!r}")
+    try:
+        base = load_comparison(args.baseline)
+        same_run({"problem": ex.problem.fingerprint(), "state": np.asarray(x, dtype=float).tolist()}, base)
+    except BaselineMismatch as exc:
+        raise UsageError(f"--baseline {args.baseline!r}: {exc}") from None
+    except ValueError as exc:
+        raise UsageError(f"--baseline: {exc}") from None
+    return base
+
+
+def _compare_progress(total: int):
+    """(progress, done, close) callbacks: a bar on a terminal's stderr, and one line per
+    finished backend on stderr whether or not it is a terminal (a piped run shows life too)."""
+    from rich.progress import Progress
+
+    from ..analysis.report import progress_line
+
+    err = _console_err()
+    bar = Progress(console=err, transient=True, disable=not err.is_terminal)
+    task = bar.add_task("solving", total=total)
+    bar.start()
+    count = [0]
+
+    def progress(name):
+        bar.update(task, description=f"solving with {name}")
+
+    def done(row):
+        count[0] += 1
+        bar.advance(task)
+        line = progress_line(row, count[0], total)
+        if err.is_terminal:
+            bar.console.print(line, markup=False, highlight=False)
+        else:
+            sys.stderr.write(line + "\n")
+            sys.stderr.flush()
+    return progress, done, bar.stop
+
+
+def _cmd_compare(args) -> int:
+    from rich.console import Console
+    from rich.progress import Progress
+    from rich.text import Text
+
+    from .. import backends
+    from ..analysis import compare as _compare   # looked up per call: tests replace compare_backends
+    from ..analysis.report import (CLOSED_LOOP_LEGEND, LEGEND, LEGEND_WIDE, closed_loop_columns, compare_columns,
+                                  verdict_line, wide_columns)
+
+    if not (math.isfinite(args.time_budget) and args.time_budget >= 0):
+        raise UsageError(f"--time-budget must be a finite number of seconds >= 0, got {args.time_budget!r}")
+    ex = _load(args)
+    x = _vector(args.state, ex.problem.n, "state")
+    if x is None:
+        if ex.x0 is None:
+            raise UsageError(f"example {ex.name!r} has no x0: give --state")
+        x = ex.x0
+    names = None if args.backends is None else _backend_names(args.backends, "--backends")
+    todo = names or backends.names()
+    options = _backend_options(args.option, todo)
+    baseline = _load_baseline(args, ex, x)
+    if args.closed_loop:
+        # everything the closed loops need is checked before the first solve
+        controllers = [c.strip() for c in args.controllers.split(",")]
+        wrong = [c for c in controllers if c not in _compare.CONTROLLERS]
+        if wrong or not controllers:
+            raise UsageError(f"--controllers must be a comma-separated list of {', '.join(_compare.CONTROLLERS)}; "
+                             f"got {args.controllers!r}")
+        sampling = _sampling(args.sampling, ex)
+        t_final = _t_final(args.t_final, sampling)
+    console = _console()
+    progress, done, close = _compare_progress(len(todo))
+    try:
+        result = _compare.compare_backends(ex.problem, x, names, repeat=args.repeat, progress=progress,
+                                           done=done, options=options, time_budget=args.time_budget)
+    finally:
+        close()
+    out = {"example": ex.name, "problem": ex.problem.fingerprint(), **result.to_dict()}
+
+    title = (f"Theorem 1 on {ex.name} at x = {np.array2string(np.asarray(x), precision=4)} "
+             f"(repeat {args.repeat})")
+    _print_rows(console, title, compare_columns(result.rows), result.rows)
+    if args.wide:
+        _print_rows(console, "certificate and times", wide_columns(result.rows), result.rows)
+    for r in result.rows:
+        text = r["reason"] if args.wide else r["note"]
+        if text:
+            _print_reason(console, r["backend"], text)
+    for r in result.rows:
+        if r["kernel"]:
+            console.print(Text(r["kernel"]), highlight=False)
+    console.print(Text(f"best certified eps = {_fmt(result.best_eps, '.10g')}"), highlight=False)
+    console.print(Text(verdict_line(out["verdict"]), style="bold"), highlight=False)
+    console.print(Text(LEGEND + (" " + LEGEND_WIDE if args.wide else ""), style="dim"), highlight=False)
+    ok = result.any_optimal
+    if baseline is not None:
+        ok = _report_baseline(console, args, out, baseline) and ok
+    if args.closed_loop:
+        from ..analysis.closed_loop import GUARANTEED, exceeds_bound
+
+        # without --backends the table shows every backend, the closed loops use the default path
+        runnable = [backends.DEFAULT_BACKEND] if names is None else \
+            [r["backend"] for r in result.rows if r["status"] not in ("unavailable", "error")]
+        with Progress(console=Console(stderr=True), transient=True) as bar:
+            task = bar.add_task("closed loops", total=None)
+            rows = _compare.compare_closed_loop(ex, runnable, controllers, seed=args.seed, t_final=t_final,
+                                                sampling=sampling, x0=x,
+                                                progress=lambda name: bar.update(task, description=f"closed loop {name}"))
+        cl_cols = closed_loop_columns()
+        _print_rows(console, f"closed loops from x = {np.array2string(np.asarray(x), precision=4)}, seed {args.seed}, "
+                             f"t_final {args.t_final:g} s", cl_cols, rows)
+        for r in rows:
+            if r["error"]:
+                _print_reason(console, f"{r['controller']}/{r['backend']}", r["error"])
+                ok = False   # a controller that could not run its loop is a failed problem
+        console.print(Text(CLOSED_LOOP_LEGEND, style="dim"), highlight=False)
+        out["closed_loop"] = [{k: r[k] for k in _compare.CLOSED_LOOP_FIELDS} for r in rows]
+        online_bad = [r for r in rows if r["controller"] in GUARANTEED and r["J"] is not None
+                      and exceeds_bound(r["J"], r["gamma0"])]
+        if online_bad:
+            console.print("!!! on-line MPC exceeded its guaranteed cost bound", style="bold red", markup=False)
+            ok = False
+    if args.json:
+        _write_text(args.json, json.dumps(out, indent=2, default=float) + "\n", "--json")
+        console.print(f"wrote {args.json}", markup=False, highlight=False)
+    return EXIT_OK if ok else EXIT_PROBLEM
+
+
+def _report_baseline(console, args, out: dict, baseline: dict) -> bool:
+    """The differences from ``--baseline`` as a table; False when a certified eps moved beyond
+    ``--rtol`` or a certified backend stopped certifying (exit code 1)."""
+    from rich.text import Text
+
+    from ..analysis.baseline import DEFAULT_RTOL, REGRESSIONS, check_baseline
+    from ..analysis.report import baseline_columns
+
+    rtol = DEFAULT_RTOL if args.rtol is None else args.rtol
+    entries = check_baseline(out, baseline, rtol)
+    changed = [e for e in entries if e["verdict"] != "same"]
+    bad = [e for e in entries if e["verdict"] in REGRESSIONS]
+    if changed:
+        _print_rows(console, f"differences from the baseline {args.baseline} (rtol {rtol:g})",
+                    baseline_columns(changed), changed)
+    if bad:
+        console.print(Text(f"baseline: {len(bad)} regression{'s' if len(bad) > 1 else ''} "
+                           f"({', '.join(e['backend'] + ': ' + e['verdict'] for e in bad)}): exit code 1",
+                           style="bold red"), highlight=False)
+    else:
+        from ..analysis.compare import CERTIFIED_STATUSES
+
+        skipped = [e["backend"] for e in entries
+                   if e["verdict"] == "not run" and e["baseline_status"] in CERTIFIED_STATUSES]
+        still = (f"every backend certified in {args.baseline} and run again still is; certified in the "
+                 f"baseline but not run: {', '.join(skipped)}" if skipped
+                 else f"every backend certified in {args.baseline} still is")
+        console.print(Text(f"baseline: no certified eps moved beyond rtol {rtol:g} and {still}"), highlight=False)
+    out["baseline"] = {"file": args.baseline, "rtol": rtol, "differences": changed}
+    return not bad
+
+
+def add_parser(sub) -> None:
+    from ..analysis.report import LEGEND, LEGEND_WIDE
+
+    p = sub.add_parser("compare", help="solve Theorem 1 with several SDP backends, side by side",
+                       description="Solve Theorem 1 at one state with several SDP backends and "
+                                   "tabulate status, certified, eps, solve time and iterations "
+                                   "(--wide: the certificate's measures too), then a verdict line. "
+                                   "Exit code 1 when no backend certified an optimum, or when "
+                                   "--baseline finds a regression.",
+                       epilog=f"Columns. {LEGEND} With --wide: {LEGEND_WIDE} "
+                              "With --baseline FILE (a run saved by --json): each backend's status and "
+                              "certified eps are compared with FILE's; exit code 1 when a certified eps "
+                              "moved by more than --rtol (relative) or a backend certified in FILE no "
+                              "longer is; a FILE of another problem or state is exit code 2.")
+    _add_source(p)
+    p.add_argument("--state", metavar="X1,X2,...", help="the state (default: the example's x0)")
+    p.add_argument("--backends", metavar="B1,B2,...",
+                   help="backends to run (default: every known backend; unavailable ones are listed with the reason)")
+    p.add_argument("--repeat", type=_positive_int, default=3, metavar="N",
+                   help="solves per backend; times are median and min over them (default 3)")
+    p.add_argument("--json", metavar="OUT", help="also write the results as JSON (times in seconds, *_s keys)")
+    p.add_argument("--wide", action="store_true",
+                   help="all columns (rel_dev, max_viol, scaled_viol, gap, set-up and min times) and the "
+                        "full reason of every row")
+    p.add_argument("--baseline", metavar="FILE",
+                   help="a saved --json run: exit 1 if a certified eps moved or a backend stopped certifying")
+    p.add_argument("--rtol", type=float, default=None, metavar="R",
+                   help="with --baseline: relative tolerance on a certified eps (default 1e-6)")
+    p.add_argument("--option", action="append", metavar="BACKEND.NAME=VALUE",
+                   help="a solver option, e.g. scs.max_iters=100000 or cvxopt.kktsolver=qr (repeatable); "
+                        "compare's own default: scs.max_iters=20000")
+    p.add_argument("--time-budget", type=float, default=10.0, metavar="S",
+                   help="stop repeating a backend once it has spent S seconds (default 10)")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="also simulate each backend's controller under the same sampling and uncertainty")
+    p.add_argument("--controllers", default="online", metavar="C1,C2",
+                   help="with --closed-loop: online, offline, nominal (default online)")
+    p.add_argument("--seed", type=_seed, default=0, help="with --closed-loop: seed of sampling and uncertainty")
+    p.add_argument("--t-final", type=float, default=2.0, help="with --closed-loop: simulated time (default 2 s)")
+    p.add_argument("--sampling", default=None, metavar="uniform:A,B|constant:D",
+                   help="with --closed-loop: sampling intervals (default uniform in [delta_min, delta_max])")
+    p.set_defaults(func=_cmd_compare, outputs=("json",))

@@ -1,0 +1,60 @@
+"""``sdmpc masi``: the largest sampling interval for which Theorem 1 is certified feasible."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..backends import DEFAULT_BACKEND, default_members
+from .inputs import EXIT_OK, EXIT_PROBLEM, _add_source, _backend_names, _load, _vector
+
+
+def _cmd_masi(args) -> int:
+    from ..analysis.feasibility import max_sampling_interval
+
+    ex = _load(args)
+    x0 = None
+    if not args.stabilisability:
+        x0 = _vector(args.state, ex.problem.n, "state")
+        x0 = ex.x0 if x0 is None else x0
+    backends = _backend_names(args.backends, "--backends")
+    res = max_sampling_interval(ex.problem, x0, lo=args.lo, hi=args.hi, rtol=args.rtol, backends=backends)
+    what = "(13c), (13d) alone (stabilisability)" if x0 is None else \
+        f"Theorem 1 at x0 = {np.array2string(np.asarray(x0), precision=4)}"
+    print(f"{ex.name}: largest delta_max with {what} certified feasible:")
+    print(f"  {res.describe()}")
+    for v in res.history:
+        print(f"    delta_max = {v.parameter:.6g}: {v.describe()}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({
+            "example": ex.name, "x0": None if x0 is None else np.asarray(x0).tolist(),
+            "value": res.value, "upper": res.upper, "upper_verdict": res.upper_verdict,
+            "infeasible": res.infeasible, "bounded": None if res.bounded is None else
+            {"from": res.bounded[0], "radius": res.bounded[1]},
+            "history": [{"delta_max": v.parameter, "verdict": v.verdict, "radius": v.radius}
+                        for v in res.history]}, indent=2) + "\n")
+    return EXIT_OK if res.value is not None else EXIT_PROBLEM
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("masi", help="largest sampling interval for which Theorem 1 is certified feasible",
+                       description="Certified bisection on delta_max: feasibility from a point whose every "
+                                   "block's smallest eigenvalue exceeds its floating-point error bound, "
+                                   "infeasibility only from a Farkas ray proved in exact rational arithmetic "
+                                   "(a ray that only bounds the feasible set is reported with its radius). "
+                                   "Every backend is tried before a point counts as not certified, and "
+                                   "points above the first failure are probed. "
+                                   "Exit code 1 when not even --lo is certified feasible.")
+    _add_source(p)
+    p.add_argument("--state", metavar="X1,X2,...", help="the state for (13a), (13b) (default: the example's x0)")
+    p.add_argument("--stabilisability", action="store_true",
+                   help="(13c), (13d) alone with M >= I: no state, no constraint rows")
+    p.add_argument("--lo", type=float, default=None, help="lower end (default 1e-4 delta_max)")
+    p.add_argument("--hi", type=float, default=None, help="upper end (default 10 delta_max)")
+    p.add_argument("--rtol", type=float, default=1e-3, help="relative width of the final bracket (default 1e-3)")
+    p.add_argument("--backends", default=",".join(default_members()), metavar="B1,B2",
+                   help=f"backends tried in order at each point (default {','.join(default_members())}, "
+                        f"the members of the default {DEFAULT_BACKEND})")
+    p.add_argument("--json", metavar="OUT", help="also write the result as JSON")
+    p.set_defaults(func=_cmd_masi, outputs=("json",))

@@ -1,0 +1,97 @@
+"""What the commands print and write: tables, reasons, consoles, and output files checked
+before any computation."""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from .inputs import UsageError
+
+
+def _fmt(value, spec):
+    from ..analysis.report import fmt_number
+
+    return fmt_number(value, spec)
+
+
+def _print_rows(console, title, columns, rows):
+    """A rich table (plain aligned text when output is not a terminal). Cells and title are
+    plain Text: a message such as "x = [nan, 1.0]" is data, not rich markup. A cell too wide
+    for the terminal folds onto a second line; none is cut."""
+    from rich import box
+    from rich.table import Table
+    from rich.text import Text
+
+    # columns apart by the box's one blank, without padding: the default tables fit 80 columns
+    table = Table(title=Text(title), show_lines=False, box=box.SIMPLE_HEAD, show_edge=False, padding=0)
+    for name, _, justify in columns:
+        table.add_column(name, justify=justify, overflow="fold")
+    for r in rows:
+        table.add_row(*[Text(str(fmt(r))) for _, fmt, _ in columns])
+    console.print(table)
+
+
+def _print_reason(console, who: str, why: str):
+    """``  who: why`` with ``who`` in bold; neither is read as markup."""
+    from rich.text import Text
+
+    console.print(Text.assemble("  ", (who, "bold"), ": ", why), highlight=False)
+
+
+def _check_outputs(args) -> None:
+    """Every output file the command will write (``args.outputs`` names the options) must be
+    writable now, before any computation, and must not be one of its input files."""
+    inputs = {}
+    for flag in ("problem", "table", "states", "baseline"):
+        value = getattr(args, flag, None)
+        if value:
+            inputs[Path(value).resolve()] = f"--{flag}"
+    seen = dict(inputs)
+    for attr in getattr(args, "outputs", ()):
+        value = getattr(args, attr, None)
+        if value is None:
+            continue
+        flag = f"--{attr}"
+        path = Path(value)
+        if not value.strip():
+            raise UsageError(f"{flag}: the path is empty")
+        if path.is_dir():
+            raise UsageError(f"{flag} {value!r} is a directory; give a file name")
+        folder = path.parent
+        if not folder.is_dir():
+            raise UsageError(f"{flag} {value!r}: the folder {str(folder)!r} does not exist")
+        if not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+            raise UsageError(f"{flag} {value!r} is not writable")
+        if path.resolve() in seen:
+            raise UsageError(f"{flag} {value!r} is the same file as {seen[path.resolve()]}; it would be overwritten")
+        seen[path.resolve()] = flag
+        if attr == "plot" and path.suffix:
+            from matplotlib.backend_bases import FigureCanvasBase
+
+            kinds = FigureCanvasBase.get_supported_filetypes()
+            if path.suffix[1:].lower() not in kinds:
+                raise UsageError(f"{flag} {value!r}: matplotlib cannot write {path.suffix!r} files; "
+                                 f"use one of {sorted('.' + k for k in kinds)}")
+
+
+def _write_text(path: str, text: str, flag: str) -> None:
+    try:
+        Path(path).write_text(text)
+    except OSError as exc:  # checked before the run, but the disk may fill or the folder vanish
+        raise UsageError(f"{flag} {path!r}: cannot write: {exc.strerror or exc}") from None
+
+
+def _console():
+    from rich.console import Console
+
+    # a pipe or a file gets the full table, not one squeezed into 80 columns, unless COLUMNS
+    # says how wide the reader is
+    fixed = sys.stdout.isatty() or os.environ.get("COLUMNS", "").isdigit()
+    return Console(width=None if fixed else 160)
+
+
+def _console_err():
+    from rich.console import Console
+
+    return Console(stderr=True)

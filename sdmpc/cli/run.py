@@ -1,0 +1,179 @@
+"""``sdmpc simulate`` and ``sdmpc offline build|run``: one closed loop, and the off-line table."""
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ..backends import DEFAULT_BACKEND
+from .inputs import (EXIT_OK, EXIT_PROBLEM, MAX_HORIZON, UsageError, _add_source, _backend_name, _load, _sampling,
+                     _seed, _t_final, _uncertainty, _vector)
+from .output import _write_text
+
+
+def _controller(args, ex):
+    from ..analysis.closed_loop import build_controller
+
+    p = ex.problem
+    if args.controller == "offline":
+        if getattr(args, "table", None) is not None:
+            return _load_table(args.table, p)
+        if ex.offline_states is None:
+            raise UsageError(f"example {ex.name!r} has no offline_states: give --table")
+    if args.controller == "nominal":
+        if not 1 <= args.horizon <= MAX_HORIZON:
+            raise UsageError(f"--horizon must be an integer in [1, {MAX_HORIZON}], got {args.horizon}")
+        return build_controller("nominal", p, horizon=args.horizon)
+    return build_controller(args.controller, p, backend=_backend_name(args.backend, "--backend"),
+                            offline_states=ex.offline_states, name=ex.name)
+
+
+def _load_table(path: str, problem):
+    from ..mpc.offline import OfflineMPC
+
+    try:
+        return OfflineMPC.load(path, problem=problem)
+    except ValueError as exc:
+        raise UsageError(f"--table: {exc}") from None
+
+
+def _run_inputs(args, ex) -> dict:
+    """x0, sampling, t_final and uncertainty of a closed loop, checked before the controller
+    is built (building an off-line table already solves SDPs)."""
+    x0 = _vector(args.x0, ex.problem.n, "x0")
+    x0 = ex.x0 if x0 is None else x0
+    if x0 is None:
+        raise UsageError(f"example {ex.name!r} has no x0: give --x0")
+    sampling = _sampling(args.sampling, ex)
+    return dict(x0=x0, sampling=sampling, t_final=_t_final(args.t_final, sampling),
+                uncertainty=_uncertainty(args.uncertainty))
+
+
+def _run_and_report(args, ex, ctrl, run: dict) -> int:
+    from .. import plot
+    from ..analysis.closed_loop import GUARANTEED, evaluate
+    from ..sim import simulate
+
+    x0 = run["x0"]
+    traj = simulate(ex.problem, ctrl, x0, run["t_final"], sampling=run["sampling"],
+                    uncertainty=run["uncertainty"], seed=args.seed)
+    kind = type(ctrl).__name__
+    m = evaluate(traj, ctrl, x0)
+    gamma0 = m.gamma0
+    print(f"{kind} on {ex.name} from x0 = {np.array2string(np.asarray(x0), precision=4)}, seed {traj.seed}, "
+          f"{len(traj.steps)} steps over {args.t_final:g} s")
+    print(f"  J = {traj.cost:.6g}", end="")
+    if gamma0 is not None:
+        label = "gamma(t0)" if m.kind in GUARANTEED else "eps_1 (no bound: Theorem 2)"
+        # gamma(t0) = 0 only at x0 = 0, where J = 0 too: there is no ratio to report
+        ratio = "n/a" if m.ratio is None else f"{m.ratio:.3g}"
+        print(f", {label} = {gamma0:.6g}, ratio = {ratio}", end="")
+    print(f"\n  max |C x + D u| between samples = {traj.max_constraint:.6f} (must be <= 1)")
+    print(f"  ||x(t_final)|| = {np.linalg.norm(traj.x_final):.3e}; fallbacks = {traj.n_fallbacks}; "
+          f"median controller time = {1e3 * np.median(traj.controller_times):.3f} ms")
+    if args.plot:
+        fig = plot.trajectory(traj, ex.problem, title=f"{kind} on {ex.name}")
+        try:
+            fig.savefig(args.plot, dpi=120)
+        except OSError as exc:
+            raise UsageError(f"--plot {args.plot!r}: cannot write: {exc.strerror or exc}") from None
+        print(f"wrote {args.plot}")
+    if args.json:
+        _write_text(args.json, json.dumps({
+            "example": ex.name, "controller": kind, "seed": traj.seed, "x0": np.asarray(x0).tolist(),
+            "J": traj.cost, "gamma0": gamma0, "max_constraint": traj.max_constraint,
+            "steps": len(traj.steps), "fallbacks": traj.n_fallbacks,
+            "t_samples": traj.t_samples.tolist(), "x_samples": traj.x_samples.tolist(),
+            "u_samples": traj.u_samples.tolist()}, indent=2) + "\n", "--json")
+        print(f"wrote {args.json}")
+    return EXIT_PROBLEM if m.failed else EXIT_OK
+
+
+def _cmd_simulate(args) -> int:
+    ex = _load(args)
+    run = _run_inputs(args, ex)
+    return _run_and_report(args, ex, _controller(args, ex), run)
+
+
+def _cmd_offline_build(args) -> int:
+    from ..mpc.offline import OfflineMPC
+
+    ex = _load(args)
+    backend = _backend_name(args.backend, "--backend")
+    states = ex.offline_states
+    if args.states is not None:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)   # "no data": refused below, in one line
+                states = np.loadtxt(args.states, delimiter=",", ndmin=2)
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"--states {args.states!r}: {exc}") from None
+        if states.size == 0:
+            raise UsageError(f"--states {args.states!r} holds no states")
+    if states is None:
+        raise UsageError(f"example {ex.name!r} has no offline_states: give --states FILE")
+    tab = OfflineMPC.build(ex.problem, states, backend=backend)
+    try:
+        path = tab.save(args.out)
+    except OSError as exc:
+        raise UsageError(f"--out {args.out!r}: cannot write: {exc.strerror or exc}") from None
+    print(f"built {tab.n_e} nested ellipsoids for {ex.name} with {args.backend}; eps_1 = {tab.eps[0]:.6g}; "
+          f"saved {path}")
+    return EXIT_OK
+
+
+def _cmd_offline_run(args) -> int:
+    ex = _load(args) if (args.example is not None or args.problem is not None) else None
+    tab = _load_table(args.table, None if ex is None else ex.problem)
+    if ex is None:
+        from ..examples import Example
+        ex = Example(name=Path(args.table).stem, problem=tab.problem, x0=None,
+                     offline_states=tab.states, delta_min=None)
+    if args.x0 is None and ex.x0 is None:
+        args.x0 = ",".join(str(v) for v in tab.states[0])
+    return _run_and_report(args, ex, tab, _run_inputs(args, ex))
+
+
+def _add_run_options(p, *, controller: bool):
+    if controller:
+        p.add_argument("--controller", choices=("online", "offline", "nominal"), default="online",
+                       help="on-line MPC (Theorem 1), off-line table (Algorithm 1) or the nominal QP MPC")
+        p.add_argument("--backend", default=DEFAULT_BACKEND, help=f"SDP backend (default {DEFAULT_BACKEND})")
+        p.add_argument("--table", metavar="FILE", help="offline: a table saved by `sdmpc offline build`")
+        p.add_argument("--horizon", type=int, default=20, help="nominal: QP horizon (default 20)")
+    p.add_argument("--x0", metavar="X1,X2,...", help="initial state (default: the example's x0)")
+    p.add_argument("--sampling", default=None, metavar="uniform:A,B|constant:D",
+                   help="sampling intervals (default uniform in [delta_min, delta_max])")
+    p.add_argument("--uncertainty", default="random", metavar="random|vertex:L|weights:A,...",
+                   help="realisation of the vertex weights (default: a random vertex per interval)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of sampling and uncertainty (default 0)")
+    p.add_argument("--t-final", type=float, default=3.0, help="simulated time (default 3 s)")
+    p.add_argument("--plot", metavar="OUT.png", help="write a figure of the closed loop")
+    p.add_argument("--json", metavar="OUT", help="write the run as JSON")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate one sampled-data closed loop",
+                       description="Simulate the closed loop with a CasADi integrator; constraints are "
+                                   "checked between samples. Exit code 1 when a robust controller violated a "
+                                   "constraint or the on-line MPC exceeded gamma(t0).")
+    _add_source(p)
+    _add_run_options(p, controller=True)
+    p.set_defaults(func=_cmd_simulate, outputs=("plot", "json"))
+
+    p = sub.add_parser("offline", help="build or run an off-line look-up table (Algorithm 1)")
+    osub = p.add_subparsers(dest="offline_command", metavar="build|run")
+    osub.required = True
+    b = osub.add_parser("build", help="build a table from the example's (or a file's) off-line states and save it")
+    _add_source(b)
+    b.add_argument("--states", metavar="FILE", help="CSV of off-line states, outermost first (default: the example's)")
+    b.add_argument("--backend", default=DEFAULT_BACKEND, help=f"SDP backend (default {DEFAULT_BACKEND})")
+    b.add_argument("--out", default="table.npz", help="output file (default table.npz)")
+    b.set_defaults(func=_cmd_offline_build, outputs=("out",))
+    r = osub.add_parser("run", help="simulate the closed loop of a saved table")
+    r.add_argument("--table", required=True, metavar="FILE", help="a table saved by `sdmpc offline build`")
+    _add_source(r)
+    _add_run_options(r, controller=False)
+    r.set_defaults(func=_cmd_offline_run, outputs=("plot", "json"))
