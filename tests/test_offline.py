@@ -6,7 +6,7 @@ import pytest
 
 import sdmpc
 from sdmpc.formulation import TOL_SCALED_VIOLATION, TOL_VIOLATION
-from sdmpc.mpc.offline import algorithm1 as offline_mod
+from sdmpc.mpc.offline import attempts as attempts_mod
 from sdmpc.mpc.offline import FORMAT_VERSION, OfflineBuildError, OfflineMPC, OutsideTableError
 
 
@@ -191,7 +191,7 @@ def test_uncertified_later_step_stops_the_build(pendulum, monkeypatch):
                     raw.outcome, raw.solver_status = "failed", "NumericalError (injected)"
             return raw
 
-    monkeypatch.setattr(offline_mod._backends, "get", lambda name: FailingSecondNestedSolve)
+    monkeypatch.setattr(attempts_mod._backends, "get", lambda name: FailingSecondNestedSolve)
     with pytest.raises(OfflineBuildError, match=r"step 2 of Algorithm 1 \(states\[2\] = \[0\.6, 0\. *\]\) "
                                                 r"is failed.*NumericalError \(injected\)") as exc:
         OfflineMPC.build(pendulum.problem, pendulum.offline_states[:4])

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ... import backends as _backends
-from ...formulation import certify, formulate
+from ...formulation import TOL_GAP, certify, formulate
 from ...formulation.lmi import DEFAULT_MARGIN
 from ...problem import Problem
 from . import persistence
@@ -120,6 +120,9 @@ class OfflineMPC:
         cert = certificates or {}
         self.certificates = {k: _readonly(cert.get(k, nan)) for k in CERTIFICATE_FIELDS}
         self.build_time = float("nan")
+        #: per entry, from :meth:`build`: status, the attempt kept, the attempts tried before it
+        #: and their reasons, wall time (None for a table constructed or loaded)
+        self.build_report: list | None = None
         self.records: list = []
 
         # look-up data, built once: x @ _Mcat = [x^T M_0^-1, ..., x^T M_{n_e-1}^-1] (symmetric)
@@ -163,7 +166,8 @@ class OfflineMPC:
     @classmethod
     def build(cls, problem: Problem, states, backend: str | None = None, *,
               margin: float = DEFAULT_MARGIN, scale_delta: bool = True,
-              tol: float = MEMBERSHIP_TOL, outside: str = "raise", **options) -> "OfflineMPC":
+              tol: float = MEMBERSHIP_TOL, outside: str = "raise", ipm_attempts=None,
+              **options) -> "OfflineMPC":
         """Algorithm 1: solve Theorem 1 at each state with the nesting constraint.
 
         Parameters
@@ -174,7 +178,16 @@ class OfflineMPC:
             inside the previous entry's ellipsoid (checked before its solve).
         backend : str or None
             Any name of :func:`sdmpc.backends.available` or a chain; None:
-            :data:`sdmpc.backends.DEFAULT_BACKEND`. ``options`` go to its ``setup``.
+            :data:`sdmpc.backends.DEFAULT_BACKEND`. ``options`` go to its ``setup`` (a chain
+            routes them to its members). Each entry tries the attempts of
+            :mod:`sdmpc.mpc.offline.attempts` in order (the ipm with a few option sets, then
+            the chain's other members) until one is certified optimal; an entry that is only
+            certified feasible is kept with an :class:`OfflineEntryWarning` naming it and why
+            each attempt failed. :attr:`build_report` records every entry's attempts.
+        ipm_attempts : sequence of dicts or None
+            The ipm's option sets, tried in order (None:
+            :data:`sdmpc.mpc.offline.attempts.IPM_ATTEMPTS`; ``[{}]``: the ipm once with its
+            defaults, as a chain alone would try it).
         margin, scale_delta
             As in :func:`sdmpc.formulate` (the nesting block uses the same margin).
         tol, outside
@@ -210,10 +223,12 @@ class OfflineMPC:
 
         t0 = time.perf_counter()
         backend = _backends.DEFAULT_BACKEND if backend is None else backend
-        entries, cert = build_entries(problem, X, backend, margin=margin, scale_delta=scale_delta,
-                                   tol=tol, options=options)
+        entries, cert, report = build_entries(problem, X, backend, margin=margin,
+                                              scale_delta=scale_delta, tol=tol, options=options,
+                                              ipm_attempts=ipm_attempts)
         tab = cls(problem, X, **entries, certificates=cert, margin=margin, scale_delta=scale_delta,
                   backend=backend, tol=tol, outside=outside, backend_options=options)
+        tab.build_report = report
         tab.build_time = time.perf_counter() - t0
         return tab
 
@@ -325,6 +340,14 @@ class OfflineMPC:
                 f"x = {format_state(x)} is outside the table and the on-line fall-back solve is "
                 f"{sol.status}: {sol.summary()}; {sol.message}")
         return sol
+
+    def not_certified_optimal(self) -> list:
+        """Indices of the entries whose stored duality gap does not certify optimality (gap above
+        the status rule's TOL_GAP, or unknown); empty for a table whose every entry was "optimal".
+        Such entries are valid (certified feasible, Theorem 2 needs no more), possibly larger
+        than necessary."""
+        gap = np.asarray(self.certificates["gap"], dtype=float)
+        return [int(i) for i in np.flatnonzero(~(gap <= TOL_GAP))]
 
     def initial_bound(self) -> float:
         """eps_1, the first entry's bound (Theorem 2 gives stability only: J / eps_1 is reported,
