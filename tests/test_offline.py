@@ -6,6 +6,7 @@ import pytest
 
 import sdmpc
 from sdmpc.formulation import TOL_SCALED_VIOLATION, TOL_VIOLATION
+from sdmpc.mpc.base import GAMMA_SLACK
 from sdmpc.mpc.offline import attempts as attempts_mod
 from sdmpc.mpc.offline import FORMAT_VERSION, OfflineBuildError, OfflineMPC, OutsideTableError
 
@@ -198,6 +199,132 @@ def test_uncertified_later_step_stops_the_build(pendulum, monkeypatch):
     assert exc.value.index == 2 and exc.value.solution.status == "failed"
 
 
+# ------------------------------------------------------------------ how each entry is solved
+def _strict(fn):
+    """fn() with OfflineEntryWarning as an error: every entry must be certified optimal."""
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", sdmpc.mpc.offline.OfflineEntryWarning)
+        return fn()
+
+
+def _assert_certified_nested_table(tab):
+    assert tab.not_certified_optimal() == []
+    assert [e["status"] for e in tab.build_report] == ["optimal"] * len(tab)
+    assert np.all(tab.certificates["gap"] <= sdmpc.formulation.TOL_GAP)
+    for c in tab.recertify():
+        assert c.max_violation <= TOL_VIOLATION and c.scaled_violation <= TOL_SCALED_VIOLATION
+    for i in range(1, len(tab)):
+        np.linalg.cholesky(tab.M[i - 1] - tab.M[i])
+    assert np.all(tab.certificates["boundary"] <= 1 + tab.tol)
+    assert np.all(tab.index(tab.states) >= np.arange(len(tab)))
+
+
+def test_cstr_default_backend_certifies_every_entry(cstr):
+    # the default path (ipm+cvxopt): the regression of issue 15's kernel changes (3 entries
+    # "optimality not certified") must not come back
+    tab = _strict(lambda: OfflineMPC.build(cstr.problem, cstr.offline_states))
+    _assert_certified_nested_table(tab)
+    # every entry by the ipm (the CVXOPT member is the last resort)
+    assert all(e["attempt"].startswith("ipm") for e in tab.build_report)
+
+
+def test_random_four_state_table_is_certified_and_nested():
+    ex = sdmpc.examples.random_system(4, 2, 2, seed=3, unstable=True)
+    ratios = np.array([1, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.15, 0.1])
+    tab = _strict(lambda: OfflineMPC.build(ex.problem, ratios[:, None] * ex.x0))
+    _assert_certified_nested_table(tab)
+
+
+@pytest.mark.slow
+def test_random_eight_state_table_is_certified_and_nested():
+    # issue 15's target problem (benchmarks/offline_build.py): an entry that needs a second
+    # attempt is among them (seed 7, entry 7)
+    import sys
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "benchmarks"))
+    from scaling import random_problem
+    p, X = random_problem(8, 2)
+    ratios = np.array([1, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.15, 0.1])
+    tab = _strict(lambda: OfflineMPC.build(p, ratios[:, None] * X[0]))
+    _assert_certified_nested_table(tab)
+
+
+def test_boundary_polish_puts_each_state_inside_its_ellipsoid(cstr):
+    # tol = 0: every certified M that leaves x_i outside E_i by rounding (the CSTR's leave up
+    # to 1 + 1e-7) is raised along x_i and certified again, never accepted as it was
+    tab = _strict(lambda: OfflineMPC.build(cstr.problem, cstr.offline_states, tol=0.0))
+    polished = [e for e in tab.build_report if e["polish"] is not None]
+    assert polished, "expected at least one entry outside its own ellipsoid before the polish"
+    for e in polished:
+        i, t = e["index"], e["polish"]["t"]
+        assert e["polish"]["boundary_before"] > 1.0 and t > 0
+        # a change of M far below the certificate's tolerances: t |x_i|^2 relative to |M_i|
+        x = tab.states[i]
+        assert t * (x @ x) / np.linalg.norm(tab.M[i], 2) < 1e-5
+    assert np.all(tab.certificates["boundary"] <= 1.0)
+    _assert_certified_nested_table(tab)
+    # K is the polished M's gain
+    np.testing.assert_allclose(tab.K @ tab.M, tab.L, rtol=1e-9, atol=1e-12 * np.abs(tab.L).max())
+
+
+def test_attempts_of_a_chain_and_the_users_options():
+    from sdmpc.mpc.offline.attempts import IPM_ATTEMPTS, attempts_for
+    labels = [a.label for a in attempts_for("ipm+cvxopt", {})]
+    assert labels[-1] == "cvxopt" and len(labels) == len(IPM_ATTEMPTS) + 1
+    assert labels[0] == "ipm (tol_dual=1e-09)" and "ipm" in labels
+    # the user's option wins over an attempt's own; attempts that become equal are dropped
+    att = attempts_for("ipm", {"tol_dual": 1e-7})
+    assert all(a.options["tol_dual"] == 1e-7 for a in att)
+    assert len({tuple(sorted(a.options.items())) for a in att}) == len(att)
+    # the ipm once, as a chain alone tries it
+    assert [a.label for a in attempts_for("ipm+cvxopt", {}, [{}])] == ["ipm", "cvxopt"]
+    with pytest.raises(ValueError, match="ipm_attempts must be"):
+        attempts_for("ipm", {}, [])
+    with pytest.raises(ValueError, match="accepted by no member"):
+        attempts_for("ipm+cvxopt", {"no_such_option": 1})
+
+
+def test_an_answer_failing_the_numpy_check_is_not_kept(cstr):
+    from sdmpc.mpc.offline.attempts import EntrySolver
+    es = EntrySolver("ipm+cvxopt", {})
+    form = sdmpc.formulate(cstr.problem)
+    seen = []
+
+    def check(sol):
+        seen.append(sol.backend)
+        return "refused by the test" if len(seen) == 1 else ("ok", sol.eps)
+
+    out = es.solve(form, cstr.offline_states[0], check=check)
+    assert out.solution.status == "optimal" and out.checked == ("ok", out.solution.eps)
+    assert out.attempt == es.attempts[1].label
+    assert out.tried == [f"{es.attempts[0].label}: optimal, but refused by the test"]
+    assert [r["attempt"] for r in out.runs] == [a.label for a in es.attempts[:2]]
+    assert any("refused by the test" in n for n in out.solution.notes)
+    # nothing accepted at all: the failure is named, no answer is kept as checked
+    out = es.solve(form, cstr.offline_states[0], check=lambda sol: "never")
+    assert out.checked is None and out.check_failure == "never"
+    assert len(out.runs) == len(es.attempts)
+
+
+def test_an_entry_certified_only_feasible_is_named(pendulum, monkeypatch):
+    base = sdmpc.backends.get("clarabel")
+
+    class NoDualOnNestedSolves(base):
+        def _solve(self, data, h, warm):
+            raw = super()._solve(data, h, warm)
+            if self.form.nesting:
+                raw.Z = None          # the primal is still certified, optimality is not
+            return raw
+
+    monkeypatch.setattr(attempts_mod._backends, "get", lambda name: NoDualOnNestedSolves)
+    with pytest.warns(sdmpc.mpc.offline.OfflineEntryWarning, match=r"step [12] of Algorithm 1 .*certified "
+                                                                    r"feasible but optimality not certified"):
+        tab = OfflineMPC.build(pendulum.problem, pendulum.offline_states[:3])
+    assert tab.not_certified_optimal() == [1, 2]
+    assert [e["status"] for e in tab.build_report] == ["optimal", "inaccurate", "inaccurate"]
+    assert all(e["reason"] for e in tab.build_report[1:])
+
+
 @pytest.mark.parametrize("states, match", [
     ([0.1, 0.0], r"states must have shape \(n_e, 2\)"),
     (np.zeros((0, 2)), r"states must have shape \(n_e, 2\)"),
@@ -342,8 +469,16 @@ def _check_run(tab, tr):
     # inside a smaller ellipsoid the state never returns to a larger one
     assert np.all(np.diff(idx) >= 0), idx
     assert idx[-1] == len(tab) - 1
-    # J / eps_1 is reported, not bounded: Theorem 2 gives no cost guarantee
+    # J <= eps_1 is not guaranteed (Theorem 2), but the sum bound is (OfflineMPC.cost_bound):
+    # the cost accrued while K_i is active is at most V_i at the instant it became active
     assert np.isfinite(tr.cost / tab.eps[0]) and tr.cost > 0
+    entry = {}
+    for s in tr.steps:
+        entry.setdefault(s["record"]["index"], s["x"])
+    visited = sum(float(tab.eps[i] * (x @ tab.M_inv[i] @ x)) for i, x in entry.items())
+    assert tr.cost <= visited * (1 + GAMMA_SLACK), (tr.cost, visited)
+    assert visited <= tab.cost_bound(tr.steps[0]["x"]) * (1 + 1e-12)
+    assert tr.cost <= tab.cost_bound(tr.steps[0]["x"]) * (1 + GAMMA_SLACK)
 
 
 def test_cstr_offline_loops_respect_the_input_bounds(cstr, cstr_table):

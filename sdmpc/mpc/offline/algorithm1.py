@@ -11,7 +11,8 @@ Numerical policy (the same as the core's, :mod:`sdmpc.formulation.lmi`):
   :class:`OfflineEntryWarning`: Theorem 2 needs feasibility only), and
   on top of that the build checks in numpy, in the original coordinates, that
   ``M_{i-1} - M_i`` is positive definite (Cholesky) and that x_i lies in its own ellipsoid up to
-  the membership tolerance. A step that fails any of these stops the build with
+  the membership tolerance (a certified M that leaves x_i just outside, by the certificate's
+  tolerance amplified, is raised along x_i and certified again: :func:`_polish_boundary`). A step that fails any of these stops the build with
   :class:`OfflineBuildError` (index, state and the backend's evidence);
 * each entry is solved by the attempts of :mod:`.attempts` (the ipm with a few option sets,
   then the chain's other members) until one is certified optimal; every entry's status, the
@@ -25,7 +26,7 @@ from functools import partial
 
 import numpy as np
 
-from ...formulation import formulate
+from ...formulation import certify, formulate
 from .attempts import EntrySolver
 from .errors import OfflineBuildError, OfflineEntryWarning, format_state
 
@@ -70,12 +71,14 @@ def build_entries(problem, X: np.ndarray, backend: str, *, margin: float, scale_
                     f"states[{i}] = {format_state(x)} is not strictly inside the ellipsoid of "
                     f"states[{i - 1}]: x^T M_{i - 1}^-1 x = {q:.10g} (Algorithm 1 needs < 1); "
                     f"choose a state closer to the origin")
-        check = partial(_numpy_checks, x=x, M_prev=M_prev, tol=tol, i=i)
-        outcome = entry_solver.solve(first if M_prev is None else nested, x, M_prev, check=check)
+        form = first if M_prev is None else nested
+        check = partial(_numpy_checks, x=x, M_prev=M_prev, tol=tol, i=i, form=form)
+        outcome = entry_solver.solve(form, x, M_prev, check=check)
         sol = outcome.solution
         report.append({"index": i, "status": sol.status, "attempt": outcome.attempt,
                        "tried": list(outcome.tried), "reason": sol.reason,
-                       "wall_time": outcome.wall_time, "runs": outcome.runs})
+                       "wall_time": outcome.wall_time, "runs": outcome.runs,
+                       "polish": None if outcome.checked is None else outcome.checked["polish"]})
         where = f"step {i} of Algorithm 1 (states[{i}] = {format_state(x)})"
         if outcome.checked is None:
             failed = outcome.check_failure
@@ -93,14 +96,12 @@ def build_entries(problem, X: np.ndarray, backend: str, *, margin: float, scale_
                           f"attempt ({'; '.join(outcome.tried)}); kept {outcome.attempt}'s answer: "
                           f"the entry is valid, possibly not the smallest ellipsoid",
                           OfflineEntryWarning, stacklevel=3)
-        M = sol.M
-        Minv, lam, b = outcome.checked
-        cert["nest_min_eig"][i] = lam
-        cert["boundary"][i] = b
-        cert["max_violation"][i] = sol.max_violation
-        cert["scaled_violation"][i] = sol.scaled_violation
+        c = outcome.checked
+        M, Minv = c["M"], c["M_inv"]
+        for k in ("nest_min_eig", "boundary", "max_violation", "scaled_violation"):
+            cert[k][i] = c[k]
         cert["gap"][i] = np.nan if sol.gap is None else sol.gap
-        for k, v in (("M", M), ("L", sol.L), ("N", sol.N), ("eps", sol.eps), ("K", sol.K),
+        for k, v in (("M", M), ("L", sol.L), ("N", sol.N), ("eps", sol.eps), ("K", c["K"]),
                      ("M_inv", Minv)):
             out[k].append(v)
         M_prev, M_inv_prev = M, Minv
@@ -108,14 +109,42 @@ def build_entries(problem, X: np.ndarray, backend: str, *, margin: float, scale_
 
 
 def _tried(outcome) -> str:
-    return f" (attempts: {'; '.join(outcome.tried)})" if len(outcome.tried) > 1 else ""
+    return f" (attempts: {'; '.join(outcome.tried)})" if outcome.tried else ""
 
 
-def _numpy_checks(sol, x, M_prev, tol, i):
-    """The build's checks of a certified answer in numpy, in the original coordinates:
-    ``(M^-1, lambda_min(M_prev - M) or nan, x^T M^-1 x)``, or a string saying what failed
-    (M not positive definite, the nesting not positive definite, x outside its own ellipsoid
-    by more than ``tol``)."""
+#: x_i^T M_i^-1 x_i after the boundary polish (just inside E_i; any value <= 1 + tol would pass)
+POLISHED_BOUNDARY = 1.0 - 1e-9
+
+
+def _polish_boundary(sol, form, x, M_prev, b):
+    """``M' = M + t x x^T`` with ``x^T M'^-1 x = POLISHED_BOUNDARY`` (Sherman-Morrison:
+    ``b / (1 + t b)``), its primal certificate recomputed on the form the entry was solved with,
+    or a string saying why it does not pass.
+
+    Why: a certified answer satisfies (13a) ``[1, x^T; x, M] >= 0`` up to the certificate's
+    tolerance (violations ~1e-9), and ``x^T M^-1 x - 1`` amplifies that by ``|M^-1 x|^2``: at
+    n = 8 the ipm's certified answers left up to 1 + 2e-5, above the membership tolerance.
+    Raising M along x only is a change of ~1e-7 relative to |M| that puts x inside E_i; the
+    other blocks are re-checked by the same certificate (the objective eps is unchanged, so the
+    entry's duality gap, a bound on eps, still holds)."""
+    t = (b / POLISHED_BOUNDARY - 1.0) / b
+    M = sol.M + t * np.outer(x, x)
+    M = 0.5 * (M + M.T)
+    theta, s = form.theta(x, M_prev)
+    s2 = s * s
+    cert = certify(form, form.pack(M / s2, sol.L / s2, sol.N / s2, sol.eps / s2), form.rhs(theta))
+    if not cert.feasible:
+        return (f"M + t x x^T (t = {t:.3e}) fails the certificate (max_violation "
+                f"{cert.max_violation:.2e} in {cert.worst_block}, scaled {cert.scaled_violation:.2e})")
+    return M, cert, t
+
+
+def _numpy_checks(sol, x, M_prev, tol, i, form):
+    """The build's checks of a certified answer in numpy, in the original coordinates: a dict
+    (M, M_inv, K, nest_min_eig, boundary, max_violation, scaled_violation, polish) of the entry
+    to store, or a string saying what failed (M not positive definite, the nesting not positive
+    definite, x outside its own ellipsoid by more than ``tol`` even after
+    :func:`_polish_boundary`)."""
     M = sol.M
     try:
         np.linalg.cholesky(M)
@@ -123,6 +152,23 @@ def _numpy_checks(sol, x, M_prev, tol, i):
     except np.linalg.LinAlgError:
         return "M is not positive definite in numpy"
     Minv = 0.5 * (Minv + Minv.T)
+    b = float(x @ Minv @ x)
+    out = {"max_violation": sol.max_violation, "scaled_violation": sol.scaled_violation,
+           "polish": None, "K": sol.K}
+    if not b <= 1.0 + tol:
+        polished = _polish_boundary(sol, form, x, M_prev, b)
+        if isinstance(polished, str):
+            return (f"the state is not in its own ellipsoid, x^T M_{i}^-1 x = {b:.10g} > 1 + tol = "
+                    f"{1.0 + tol:.10g}, and {polished}")
+        M, cert, t = polished
+        Minv = np.linalg.inv(M)
+        Minv = 0.5 * (Minv + Minv.T)
+        out.update(max_violation=cert.max_violation, scaled_violation=cert.scaled_violation,
+                   polish={"t": t, "boundary_before": b}, K=np.linalg.solve(M, sol.L.T).T)
+        b = float(x @ Minv @ x)
+        if not b <= 1.0 + tol:
+            return (f"the state is not in its own ellipsoid, x^T M_{i}^-1 x = {b:.10g} > 1 + tol = "
+                    f"{1.0 + tol:.10g} after the boundary polish")
     lam = np.nan
     if M_prev is not None:
         D = 0.5 * ((M_prev - M) + (M_prev - M).T)
@@ -133,8 +179,5 @@ def _numpy_checks(sol, x, M_prev, tol, i):
             return (f"nesting M_{i - 1} - M_{i} is not positive definite in numpy (smallest "
                     f"eigenvalue {lam:.3e}) although the certificate passed (max_violation "
                     f"{sol.max_violation:.2e}); try a larger margin")
-    b = float(x @ Minv @ x)
-    if not b <= 1.0 + tol:
-        return (f"the state is not in its own ellipsoid, x^T M_{i}^-1 x = {b:.10g} > 1 + tol = "
-                f"{1.0 + tol:.10g}")
-    return Minv, lam, b
+    out.update(M=M, M_inv=Minv, nest_min_eig=lam, boundary=b)
+    return out

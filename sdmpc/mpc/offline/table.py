@@ -5,9 +5,15 @@ the extra constraint ``M_{i-1} > M_i`` (ignored for i = 1); the table stores ``M
 ``K_i = L_i M_i^-1`` and ``eps_i``. On-line, the controller finds the largest i with
 ``x^T M_i^-1 x <= 1`` and applies ``u = K_i x`` until the next sampling instant.
 
-Theorem 2 proves stability only: the off-line controller has **no cost guarantee**. The ratio
-J / eps_1 of a realised cost to the first entry's eps is worth reporting, but a value above 1
-is not a violation of anything.
+Theorem 2 proves stability only: J <= eps_1 is **not** guaranteed. The ratio J / eps_1 of a
+realised cost to the first entry's eps is worth reporting, but a value above 1 is not a
+violation of anything. What the entries do guarantee is a sum (:meth:`OfflineMPC.cost_bound`):
+while u = K_i x is applied, V_i(x) = eps_i x^T M_i^-1 x decreases at every sampling instant by
+at least the cost of the interval (Theorem 1's inequality, which holds for all x, not only in
+E_i), so the cost accrued while entry i is active is at most V_i at the instant it became
+active, which is <= eps_i (1 + tol) for a state found in E_i; the index never decreases
+(E_i is invariant under K_i), so each entry is active over one stretch at most and
+J <= V_{i0}(x0) + sum_{i > i0} eps_i (1 + tol), i0 the entry of x0.
 
 Membership: x is in E_i when ``x^T M_i^-1 x <= 1 + tol`` with ``tol`` = :data:`MEMBERSHIP_TOL`
 by default. The off-line state x_i lies on the boundary of E_i ((13a) is active at the
@@ -348,6 +354,20 @@ class OfflineMPC:
         than necessary."""
         gap = np.asarray(self.certificates["gap"], dtype=float)
         return [int(i) for i in np.flatnonzero(~(gap <= TOL_GAP))]
+
+    def cost_bound(self, x0) -> float:
+        """An upper bound of the closed loop's cost J from ``x0`` under this controller, for every
+        admissible sampling sequence and uncertainty: ``V_{i0}(x0) + sum_{i > i0} eps_i (1 + tol)``
+        with ``i0 = index(x0)`` and ``V_i(x) = eps_i x^T M_i^-1 x`` (the module docstring says
+        why). Larger than eps_1 in general; a state outside the table raises as :meth:`index`."""
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != self._shape1:
+            raise ValueError(f"x0 must have shape ({self._n},), got {x0.shape}")
+        i0 = self._lookup1(x0)[0]
+        if i0 < 0:
+            self._raise_outside(x0, float(self.values(x0)[0]))
+        v0 = float(self.eps[i0] * (x0 @ self.M_inv[i0] @ x0))
+        return v0 + float(np.sum(self.eps[i0 + 1:])) * (1.0 + self.tol)
 
     def initial_bound(self) -> float:
         """eps_1, the first entry's bound (Theorem 2 gives stability only: J / eps_1 is reported,
