@@ -96,8 +96,9 @@ def properties(tab) -> str:
     nested = all(np.all(np.linalg.eigvalsh(tab.M[i - 1] - tab.M[i]) > 0) for i in range(1, len(tab)))
     bad = tab.not_certified_optimal()
     cvx = sum(1 for e in tab.build_report if e["attempt"].startswith("cvxopt"))
+    polished = sum(1 for e in tab.build_report if e["polish"] is not None)
     return (f"{len(tab) - len(bad)}/{len(tab)} optimal{' (not: ' + str(bad) + ')' if bad else ''}, "
-            f"recertified {ok_cert}, nested {nested}, cvxopt entries {cvx}, "
+            f"recertified {ok_cert}, nested {nested}, cvxopt entries {cvx}, polished {polished}, "
             f"ipm runs {sum(len(e['runs']) for e in tab.build_report)}")
 
 
