@@ -138,7 +138,8 @@ def main(argv=None):
     print(f"sdmpc offline look-up benchmark — CSTR, n_e = {len(tab)} ellipsoids; "
           f"{platform.processor() or platform.machine()}, python {platform.python_version()}, "
           f"numpy {np.__version__}")
-    print(f"table build (Algorithm 1, Clarabel, 10 certified SDPs): {build_time:.2f} s")
+    print(f"table build (Algorithm 1, {tab.backend}, {len(tab) - len(tab.not_certified_optimal())} of "
+          f"{len(tab)} entries certified optimal): {build_time:.2f} s")
     rows = [
         ("look-up tab.index(x)", t_index, f"median over {len(X)} states x 5 x 500 calls"),
         ("controller call tab(x)", t_call, "look-up + K_i x + record"),
