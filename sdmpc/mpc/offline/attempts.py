@@ -33,9 +33,10 @@ __all__ = ["IPM_ATTEMPTS", "Attempt", "EntryOutcome", "attempts_for", "EntrySolv
 
 #: the ipm's options, tried in this order for each entry (the ipm's defaults last; the user's
 #: options win). Chosen on ten seeded random n = 8 systems (benchmarks/README.md, "The off-line
-#: table: every entry certified"): near the optimum the ipm either stops at a best iterate that the certificate
-#: accepts but whose (13a) is violated by ~1e-9, which the build's x_i^T M_i^-1 x_i <= 1 + tol
-#: check amplifies past 1e-6, or it converges further and the dual residual of its end game
+#: table: every entry certified"): near the optimum the ipm either stops at a best iterate that
+#: the certificate accepts but whose (13a) is violated by ~1e-9, which the build's
+#: x_i^T M_i^-1 x_i <= 1 + tol check amplifies past 1e-6 (see algorithm1._polish_boundary), or
+#: it converges further and the dual residual of its end game
 #: leaves the repaired gap above 1e-6. tol_dual = 1e-9 stops before that residual grows; a
 #: shorter step (0.95, 0.9) keeps the iterates further inside the cone, so the returned
 #: point's (13a) holds.
