@@ -129,12 +129,15 @@ def regenerate_states(backend: str, only=None, path=STATES_FILE) -> None:
 
 
 # ----------------------------------------------------------------------------- measurement
-def measure(backends, budget: float, x0_only: tuple) -> dict:
-    """{backend: {(case, label): record}} of cold solves; record None = skipped."""
+def measure(backends, budget: float, x0_only: tuple, only=None) -> dict:
+    """{backend: {(case, label): record}} of cold solves; record None = skipped. ``only``: a set
+    of (case, label) to measure (the others are not solved and not recorded)."""
     cases = suite()
     results = {b: {} for b in backends}
     first = {}
     for case in cases:
+        if only is not None and not any(c == case.name for c, _ in only):
+            continue
         form = sdmpc.formulate(case.problem)
         for b in backends:
             t_case = 0.0
@@ -148,6 +151,8 @@ def measure(backends, budget: float, x0_only: tuple) -> dict:
                 continue
             for label, x in case.states.items():
                 key = (case.name, label)
+                if only is not None and key not in only:
+                    continue
                 if t_case > budget or (b in x0_only and label != "x0"):
                     results[b][key] = None
                     continue
@@ -315,7 +320,11 @@ def main() -> int:
     ap.add_argument("--x0-only", default="scs,cvxpy")
     ap.add_argument("--json", default=None, help="write the raw records (and the table) here")
     ap.add_argument("--merge", nargs="+", default=None, metavar="RAW.json",
-                    help="no solving: the table of the raw records of earlier runs (other backends each)")
+                    help="no solving: the table of the raw records of earlier runs (a later file's measured "
+                         "states replace an earlier one's, state by state)")
+    ap.add_argument("--only-states", default=None, metavar="CASE@LABEL,...",
+                    help="measure these states only (e.g. the chain states a --budget skipped; merge the "
+                         "result after the run it completes)")
     ap.add_argument("--closed-loop", action="store_true")
     ap.add_argument("--regenerate-states", action="store_true")
     ap.add_argument("--state-backend", default=sdmpc.backends.DEFAULT_BACKEND)
@@ -329,8 +338,11 @@ def main() -> int:
         raw = {"results": {}, "first": {}}
         for path in args.merge:
             part = json.loads(Path(path).read_text())
-            raw["results"].update(part["raw"]["results"])
-            raw["first"].update(part["raw"]["first"])
+            for b, recs in part["raw"]["results"].items():
+                mine = raw["results"].setdefault(b, {})
+                mine.update({k: r for k, r in recs.items() if r is not None or k not in mine})
+            for b, t in part["raw"]["first"].items():
+                raw["first"].setdefault(b, t)
         doc = {"raw": raw, **report(raw, args.chains)}
         if args.json:
             Path(args.json).write_text(json.dumps(doc, indent=1, default=float))
@@ -341,7 +353,8 @@ def main() -> int:
           f"python {platform.python_version()}, backends {backends}", flush=True)
     doc = {}
     if backends:
-        m = measure(backends, args.budget, tuple(args.x0_only.split(",")))
+        only = None if args.only_states is None else {tuple(k.split("@", 1)) for k in args.only_states.split(",")}
+        m = measure(backends, args.budget, tuple(args.x0_only.split(",")), only)
         raw = {"results": {b: {f"{c}@{s}": r for (c, s), r in recs.items()} for b, recs in m["results"].items()},
                "first": m["first"]}
         doc = {"raw": raw, **report(raw, args.chains)}

@@ -258,6 +258,22 @@ def test_anchors_are_lazy(pendulum):
     assert len(every) > len(used) and all(any(a is b for b in every) for a in used)
 
 
+def test_compare_computes_only_the_anchors_its_solves_need(pendulum):
+    """compare_backends no longer computes every anchor up front (~20 s at n = 12): exactly the
+    anchors the same solve computes on a fresh form, and their seconds go to formulate_time
+    (the form's cost), not to the backend that needed them first."""
+    from sdmpc.compare import compare_backends
+    from sdmpc.formulation.dual_repair import anchor_seconds, anchor_set
+    form = sdmpc.formulate(pendulum.problem)
+    res = compare_backends(pendulum.problem, pendulum.x0, ["cvxopt"], form=form)
+    fresh = sdmpc.formulate(pendulum.problem)
+    sdmpc.backends.get("cvxopt").setup(fresh).solve(pendulum.x0)
+    keys = sorted((a.mu, a.w) for a in anchor_set(form).computed())
+    assert keys == sorted((a.mu, a.w) for a in anchor_set(fresh).computed())
+    assert len(keys) < len(dual_anchors(fresh))
+    assert res.formulate_time >= anchor_seconds(form) > 0
+
+
 def test_ipm_repaired_dual_is_a_valid_bound_on_the_pendulum(pendulum):
     """ipm at the pendulum's x0 (repaired gap 4.0e-5 before its second solve, measured):
     optimal, its repaired dual exactly feasible to DUAL_ROUNDING (recomputed here), and the

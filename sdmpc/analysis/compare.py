@@ -18,7 +18,7 @@ import numpy as np
 from .. import backends as _backends
 from ..backends.base import check_state
 from ..formulation import formulate
-from ..formulation.dual_repair import dual_anchors
+from ..formulation.dual_repair import anchor_seconds
 from ..problem import Problem, as_state
 from ..sim import RandomVertices, Simulator, UniformSampling
 from ..sim.simulate import check_t_final
@@ -171,12 +171,12 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
                for name, opts in {**{k: {} for k in COMPARE_DEFAULTS}, **dict(options or {})}.items()}
     t0 = time.perf_counter()
     form = formulate(problem) if form is None else form
-    # the certificate's dual anchors, once per form: counted here, not in the set-up time of
-    # whichever backend happens to run first
-    for f in (form, form.relaxed):
-        if f is not None:
-            dual_anchors(f)
     formulate_time = time.perf_counter() - t0
+    # the certificate's dual anchors are computed once per form by the first solve that needs
+    # them (lazily: at n = 12 all of them cost ~20 s, most solves need one or none); whoever
+    # computes them, their seconds are taken out of that backend's times and counted in
+    # formulate_time with the form
+    anchors_before = anchor_seconds(form)
     rows = []
     for name in names:
         if progress is not None:
@@ -184,6 +184,7 @@ def compare_backends(problem: Problem, x, backends=None, *, repeat: int = 1, opt
         rows.append(_compare_one(name, form, x, repeat, time_budget, options.get(name, {}), given.get(name)))
         if done is not None:
             done(rows[-1])
+    formulate_time += anchor_seconds(form) - anchors_before
     # the best certified eps: the smallest eps among certified-feasible points (each is a
     # valid upper bound on the optimum, so the smallest is the best)
     feasible = [r["eps"] for r in rows if r["status"] in ("optimal", "inaccurate") and r["feasible"]
@@ -215,10 +216,13 @@ def _compare_one(name, form, x, repeat, time_budget, opts, given) -> dict:
     try:
         if kernels:
             solver.solve(x)     # warm-up, untimed: it carries the first-use note, not a solve time
-        sols, spent = [], 0.0
+        sols, walls, spent = [], [], 0.0
         while len(sols) < repeat and (not sols or spent < time_budget):
+            before = anchor_seconds(form)
             sols.append(solver.solve(x))
-            spent += sols[-1].wall_time
+            # a dual anchor computed by this solve (once per form) is the form's cost, not its
+            walls.append(sols[-1].wall_time - (anchor_seconds(form) - before))
+            spent += walls[-1]
     except Exception as exc:  # a crashing backend is a row, not the end of the run
         return _row(name, status="error", reason=f"{type(exc).__name__}: {exc}")
     sol = sols[-1]
@@ -233,7 +237,7 @@ def _compare_one(name, form, x, repeat, time_budget, opts, given) -> dict:
         max_violation=float(sol.max_violation), scaled_violation=float(sol.scaled_violation),
         gap=sol.gap, compile_time_s=compile_time if kernels else None, setup_time_s=setup,
         solve_time_s=statistics.median(times), solve_time_min_s=min(times),
-        wall_time_s=statistics.median(s.wall_time for s in sols),
+        wall_time_s=statistics.median(walls),
         iterations=sol.iterations, repeats=len(sols), solver_status=sol.solver_status,
         reason=_reason(sol), kernel=_kernel_note(kernels),
     )

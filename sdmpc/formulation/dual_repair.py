@@ -76,12 +76,13 @@ measured in benchmarks/README.md ("Dual repair").
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["DUAL_ROUNDING", "ANCHOR_MUS", "ANCHOR_WS", "DualAnchor", "DualRepair", "AnchorSet", "anchor_set",
+__all__ = ["DUAL_ROUNDING", "ANCHOR_MUS", "ANCHOR_WS", "DualAnchor", "DualRepair", "AnchorSet", "anchor_set", "anchor_seconds",
            "dual_anchors", "anchors_for", "repair_dual", "FACE_TAUS"]
 
 #: the repaired dual must satisfy G^T Z = c and Z >= 0 to this relative bound (rounding level:
@@ -254,6 +255,7 @@ class AnchorSet:
     |G|^T) is built once, the anchors one (mu, w~) at a time by continuation."""
 
     def __init__(self, form):
+        t0 = time.perf_counter()
         self.form = form
         self.eye = np.zeros(form.stack_size)
         for b in form.blocks:
@@ -272,6 +274,9 @@ class AnchorSet:
             self.gram = None
         self.abs_GT = abs(form.G).T.tocsr()
         self._points = {}                 # (mu, w~) -> (y, DualAnchor or None), or None: failed
+        #: seconds spent on the anchors so far, this set-up included (a comparison reports them
+        #: apart from the solve that happened to need them first)
+        self.seconds = time.perf_counter() - t0
 
     @property
     def usable(self) -> bool:
@@ -296,6 +301,7 @@ class AnchorSet:
     def _point(self, mu, w):
         key = (mu, w)
         if key not in self._points:
+            t0, before = time.perf_counter(), self.seconds
             # continuation: mu from the next larger mu (the largest from S = I, y = 0), a
             # raised w~ from the next lower w~ at the same mu (raising w only raises S, so
             # the point stays strictly feasible)
@@ -313,6 +319,8 @@ class AnchorSet:
                 y, Si, it = out
                 self._points[key] = (y, _anchor_from(self.form, self.cols, Si, mu, w, self.w_pos, it,
                                                      self.abs_GT, self.gram))
+            # the continuation's earlier points (computed by the nested calls) counted once
+            self.seconds = before + time.perf_counter() - t0
         return self._points[key]
 
     def computed(self) -> list:
@@ -347,6 +355,13 @@ def anchor_set(form) -> AnchorSet:
     if not isinstance(form._dual_anchor, AnchorSet):
         form._dual_anchor = AnchorSet(form)
     return form._dual_anchor
+
+
+def anchor_seconds(form) -> float:
+    """Seconds spent so far on the anchors of ``form`` and of its relaxed form (0 for those
+    whose :class:`AnchorSet` was never created; nothing is created or computed here)."""
+    return sum(f._dual_anchor.seconds for f in (form, getattr(form, "relaxed", None))
+               if f is not None and isinstance(f._dual_anchor, AnchorSet))
 
 
 def _anchor_from(form, cols, Si, mu, w, w_pos, it, abs_GT, gram):
