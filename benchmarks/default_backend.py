@@ -348,7 +348,9 @@ def main() -> int:
             Path(args.json).write_text(json.dumps(doc, indent=1, default=float))
         return 0
     avail = sdmpc.backends.available()
-    backends = [b for b in (args.backends.split(",") if args.backends else avail) if b in avail]
+    # a chain ("ipm+sdpa+cvxopt") is measured as one backend, as a user's solve runs it
+    backends = [b for b in (args.backends.split(",") if args.backends else avail)
+                if b in avail or ("+" in b and sdmpc.backends.reason(b) is None)]
     print(f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.machine()}, "
           f"python {platform.python_version()}, backends {backends}", flush=True)
     doc = {}

@@ -37,8 +37,11 @@ CSTR_EPS_X0_FINE = 2079.307693498943
 SUITE_PINS = {
     "cstr": (2079.307622, "cvxopt 2079.307693, clarabel 2079.307701, sdpa 2079.307758, cvxpy 2079.307701; 6.5e-8"),
     "spring-mass-k2": (9.35738826, "cvxopt 9.357388074; 2.0e-8 (clarabel, sdpa, cvxpy: dual residual fails)"),
-    "spring-mass-k3.09": (None, "no certified optimum: feasible points (certificate passes) ipm 1.19e6, cvxopt "
-                                "3.13e6, sdpa 5.18e5 (gap 4.4), none with a verified gap"),
+    "spring-mass-k3.09": (None, "no certified optimum in the provenance run: points passing the primal measures "
+                                "ipm 1.19e6, cvxopt 3.13e6, sdpa 5.18e5 (gap 4.4); since the dual repair cvxopt "
+                                "3130097.19 optimal (gap 8.0e-10, no second backend certifies it), and ipm's "
+                                "exact dual proves its 1.17e6 too low by 27 % (Certificate.bound_excess): ipm's "
+                                "point is not 'feasible' (2026-12-18, default14)"),
     "spring-mass-paper": ("infeasible", "Farkas verified: cvxopt, sdpa (ipm: no verdict)"),
     "inverted-pendulum": (11.90716259, "cvxopt 11.90716255, clarabel 11.90716255, cvxpy 11.90716255; 3.7e-9"),
     "aircraft-pitch": (0.8833241183, "cvxopt 0.8833241528; 3.9e-8 (clarabel failed, sdpa inaccurate)"),

@@ -294,3 +294,30 @@ def test_ipm_repaired_dual_is_a_valid_bound_on_the_pendulum(pendulum):
     eps_ref = float(form.c @ ref.y)
     assert bound <= eps_ref * (1 + 1e-12)
     assert abs(float(form.c @ sol.y) - bound) <= TOL_GAP * abs(bound)
+
+
+def test_an_exact_dual_above_eps_refutes_a_point_within_the_primal_tolerance():
+    """spring-mass-k3.09 at x0 (optimal dual |Z| ~ 1e8 beside eps~ ~ 1e6): ipm's point passes both
+    primal measures, yet its repaired dual, exact, bounds the optimum 27 % above its eps~. Weak
+    duality makes that excess -<S(y), Z>: S(y) is not PSD where Z is large, so the point is not
+    'feasible'. The bound stays below cvxopt's certified optimum there (3130097.19, gap 8.0e-10,
+    benchmarks/README.md 2026-12-18), as a valid bound must."""
+    case = next(c for c in sdmpc.examples.suite() if c.name == "spring-mass-k3.09")
+    form = sdmpc.formulate(case.problem)
+    x = case.states["x0"]
+    sol = sdmpc.backends.get("ipm").setup(form, prove_infeasibility=False).solve(x)
+    cert = sol.certificate
+    assert cert.primal_within_tolerance and cert.dual_exact
+    assert cert.bound_excess > 0.1 and not cert.feasible
+    assert any(f.startswith("dual bound above eps~") for f in cert.failures())
+    h = form.rhs(form.theta(x)[0])
+    Zr = cert.repaired_Z
+    S = form.slack(sol.y, h)
+    for k, idx, pos in form.size_groups():          # the repaired dual is PSD (to rounding) block by block
+        B = Zr[pos].reshape(len(idx), k, k)
+        lam = np.linalg.eigvalsh(0.5 * (B + B.transpose(0, 2, 1)))
+        assert np.all(lam[:, 0] >= -DUAL_ROUNDING * np.abs(lam).max(axis=1))
+    cy = float(form.c @ sol.y)
+    assert float(S @ Zr) == pytest.approx(-cert.bound_excess * cy, rel=1e-6)
+    s2 = float(np.dot(x, x))
+    assert s2 * cy * (1 + cert.bound_excess) <= 3130097.19 * (1 + 1e-6)

@@ -42,6 +42,14 @@ def test_no_other_module_spells_out_a_default_backend():
     assert offenders == []
 
 
+def test_the_default_is_the_measured_chain_where_sdpa_is_installed():
+    """benchmarks/README.md, "The default with SDPA": ipm+sdpa+cvxopt certifies every suite
+    state some backend certifies; without sdpa-python (no wheel for the platform) ipm+cvxopt."""
+    expected = "ipm+sdpa+cvxopt" if sdmpc.backends.reason("sdpa") is None else "ipm+cvxopt"
+    assert DEFAULT_BACKEND == expected
+    assert default_members() == tuple(expected.split("+"))
+
+
 def test_chain_routes_each_option_to_the_members_that_accept_it():
     chain = sdmpc.backends.get("ipm+cvxopt")
     routed = chain.route_options({"max_iter": 7, "maxiters": 9, "kktsolver": "ldl", "warm_start": True})
@@ -52,9 +60,10 @@ def test_chain_routes_each_option_to_the_members_that_accept_it():
 
 
 def test_solve_lmi_with_the_default_takes_solver_options(pendulum):
-    # two iterations cannot reach the optimum: ipm gets the cap (and stops), cvxopt answers
+    # two iterations cannot reach the optimum: ipm gets the cap (and stops), a later member
+    # (which max_iter does not reach) answers
     sol = sdmpc.solve_lmi(pendulum.problem, pendulum.x0, max_iter=2)
-    assert sol.status == "optimal" and sol.backend == default_members()[-1]
+    assert sol.status == "optimal" and sol.backend in default_members()[1:]
     assert any("ipm" in note for note in sol.notes)
     with pytest.raises(ValueError, match="accepted by no member"):
         sdmpc.solve_lmi(pendulum.problem, pendulum.x0, max_iters_typo=3)

@@ -19,7 +19,7 @@ import json, sys
 for name in {blocked!r}:
     sys.modules[name] = None          # "import name" now raises ImportError, as when not installed
 import sdmpc, sdmpc.campaign, sdmpc.cli
-out = {{"available": sdmpc.backends.available(), "errors": {{}}}}
+out = {{"available": sdmpc.backends.available(), "errors": {{}}, "default": sdmpc.backends.DEFAULT_BACKEND}}
 for b in {backends!r}:
     try:
         sdmpc.backends.get(b)
@@ -40,7 +40,9 @@ def test_sdmpc_runs_without_the_optional_packages():
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert not set(backends) & set(out["available"]), out["available"]
-    assert set(sdmpc.backends.default_members()) <= set(out["available"])
+    # sdpa-python is core only where it has wheels: without it the default drops its sdpa member
+    assert out["default"] == "ipm+cvxopt"
+    assert set(sdmpc.backends.members(out["default"])) <= set(out["available"])
     for _, backend, extra in OPTIONAL:
         if backend is not None:
             assert "not installed" in out["errors"][backend]

@@ -32,9 +32,9 @@ def test_cstr_optimal_eps_pinned_and_agreeing(solvers, x):
 
 
 def test_default_solve_lmi_at_x0(cstr):
-    """The default path (sdmpc.backends.DEFAULT_BACKEND, ipm then cvxopt) answers with its first
-    member on the CSTR."""
-    assert sdmpc.backends.DEFAULT_BACKEND == "ipm+cvxopt"
+    """The default path (sdmpc.backends.DEFAULT_BACKEND: ipm, then sdpa where installed, then
+    cvxopt) answers optimally on the CSTR, with the pinned eps."""
+    assert sdmpc.backends.default_members()[0] == "ipm" and sdmpc.backends.default_members()[-1] == "cvxopt"
     sol = sdmpc.solve_lmi(cstr.problem, cstr.x0)
     # since the dual repair ipm's repaired gap at x0 is ~2e-6 (> 1e-6): cvxopt then answers
     assert sol.backend in sdmpc.backends.default_members() and sol.status == "optimal"

@@ -31,7 +31,7 @@ CROSS = {
 
 
 #: the backend solving a case first in CI where it is not ipm (ipm gives no verdict there)
-PRIMARY = {"spring-mass-paper": "cvxopt"}
+PRIMARY = {"spring-mass-paper": "cvxopt", "spring-mass-k3.09": "cvxopt"}
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +101,9 @@ def test_default_certifies_the_states_some_backend_certifies(name, cases, forms)
     "infeasible" was a verified Farkas ray (the rule before the exact proofs landed): today that
     is "infeasible" when proved exactly, else "no_point_within_radius" with the ray verified —
     as at random-n2-m1-v1's edge states, which are feasible with unknowns beyond radius 1e6."""
-    uncertified = {"cstr": {"edge-in", "edge-out"}, "dc-servo": {"edge-in", "edge-out"}}
+    # the default's sdpa member certifies the CSTR's edge-in state (benchmarks/README.md, 2026-12-18)
+    uncertified = {"cstr": {"edge-out"} if "sdpa" in sdmpc.backends.default_members() else {"edge-in", "edge-out"},
+                   "dc-servo": {"edge-in", "edge-out"}}
     solver = sdmpc.backends.get(DEFAULT_BACKEND).setup(_form(forms, cases, name))
     for label, x in cases[name].states.items():
         if label in uncertified.get(name, ()):

@@ -13,6 +13,7 @@ package is not installed costs nothing and breaks nothing until it is asked for.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 
 __all__ = ["BackendUnavailable", "DEFAULT_BACKEND", "default_members", "get", "available",
            "names", "reason", "members"]
@@ -26,12 +27,23 @@ class BackendUnavailable(ValueError):
         super().__init__(f"backend {name!r} is unavailable: {reason}; available here: {self.available}")
 
 
+def _installed(module: str) -> bool:
+    """Whether ``module`` can be imported, without importing it (the registry loads no solver)."""
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):
+        return False
+
+
 #: The backend path used wherever none is named: solve_lmi, OnlineMPC, OfflineMPC.build,
 #: bisect_feasible / max_sampling_interval (its members, one after the other), compare
 #: --closed-loop, the CLI and campaigns. Chosen by measurement (benchmarks/default_backend.py on
 #: sdmpc.examples.suite(); table in benchmarks/README.md): the path that certifies the most
-#: suite cases, fastest.
-DEFAULT_BACKEND = "ipm+cvxopt"
+#: suite cases, fastest. SDPA answers the few states where ipm gives no certified answer and
+#: its dual is accurate (the CSTR's edge-in state: only SDPA certifies it), CVXOPT the rest.
+#: sdpa-python is a core dependency only where it ships wheels (pyproject.toml's marker);
+#: without it the default is "ipm+cvxopt" (one state of the suite fewer).
+DEFAULT_BACKEND = "ipm+sdpa+cvxopt" if _installed("sdpap") else "ipm+cvxopt"
 
 
 def default_members() -> tuple:

@@ -69,10 +69,26 @@ class Certificate:
     dual_note: str = ""                      # why no gap could be computed, if so
     repaired_Z: np.ndarray | None = None     # the repaired dual (stacked full blocks of the form)
     repair_source: str = ""                  # the repair's candidate kept (DualRepair.source)
+    # how far the repaired dual's lower bound -<h, Z> lies above eps~, relative to |eps~| (0 when
+    # below; None without an exact repaired dual): above TOL_GAP it proves eps~ below the optimum
+    bound_excess: float | None = None
+
+    @property
+    def primal_within_tolerance(self) -> bool:
+        """Both measures of the primal violation pass."""
+        return self.max_violation <= TOL_VIOLATION and self.scaled_violation <= TOL_SCALED_VIOLATION
 
     @property
     def feasible(self) -> bool:
-        return self.max_violation <= TOL_VIOLATION and self.scaled_violation <= TOL_SCALED_VIOLATION
+        """The point passes the primal measures, and no exact dual proves its eps~ too low.
+
+        Near the edge of feasibility the optimal dual is huge (|Z| ~ 1e9 beside eps~ ~ 1e5), and
+        a point within the 1e-7 relative violation can then lie far below the optimum: at
+        spring-mass-k3.09's loop-2 state ipm's point passes both measures with eps~ = 2.60e5
+        while the repaired dual (exact to 2e-16) proves the optimum >= 3.35e5. Weak duality
+        makes ``bound - eps~ = -<S(y), Z>`` (up to the dual's rounding): the excess is exactly
+        the part of S(y) < 0 that the tolerance let through, weighted by the dual."""
+        return self.primal_within_tolerance and not (self.bound_excess is not None and self.bound_excess > TOL_GAP)
 
     @property
     def dual_exact(self) -> bool:
@@ -91,6 +107,10 @@ class Certificate:
             out.append(f"primal violation {self.max_violation:.2e} > {TOL_VIOLATION:g} in block {self.worst_block}")
         if self.scaled_violation > TOL_SCALED_VIOLATION:
             out.append(f"scaled violation {self.scaled_violation:.2e} > {TOL_SCALED_VIOLATION:g}")
+        if self.bound_excess is not None and self.bound_excess > TOL_GAP:
+            out.append(f"dual bound above eps~ by {self.bound_excess:.2e} > {TOL_GAP:g} (relative to |eps~|: "
+                       "the exact repaired dual proves eps~ below the optimum, so the point is infeasible "
+                       "beyond what its violation measures show)")
         if self.gap is None:
             out.append(self.dual_note or "no dual returned (optimality not checked)")
             return out
@@ -230,6 +250,8 @@ def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None, *,
     cert.dual_residual, cert.dual_violation = rep.raw_residual, rep.raw_violation
     cert.repair_weight, cert.repaired_residual, cert.repaired_min_eig = rep.weight, rep.residual, rep.min_eig
     cert.repaired_Z = Zr
+    if rep.exact and cy != 0:
+        cert.bound_excess = max(0.0, -(cy + float(h @ Zr)) / abs(cy))
     cert.repair_source = rep.source + (" (relaxed form)" if rel and not relaxed else "")
     return cert
 
