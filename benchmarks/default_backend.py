@@ -176,7 +176,9 @@ def measure(backends, budget: float, x0_only: tuple, only=None) -> dict:
                                    "repaired_min_eig": None if cert is None else cert.repaired_min_eig,
                                    "repaired_residual": None if cert is None else cert.repaired_residual,
                                    "repair_source": "" if cert is None else cert.repair_source,
-                                   "repair_weight": None if cert is None else cert.repair_weight}
+                                   "repair_weight": None if cert is None else cert.repair_weight,
+                                   "feasible": bool(cert is not None and cert.feasible),
+                                   "bound_excess": None if cert is None else cert.bound_excess}
             print(f"  {case.name:34s} {b:10s} {t_case:8.2f} s  "
                   + " ".join((r or {"status": "-"})["status"][:4] for k, r in results[b].items() if k[0] == case.name),
                   flush=True)
@@ -191,6 +193,7 @@ def _failed_parts(sol) -> list:
     if cert is None:
         return ["ray (not proved)" if sol.status == "no_point_within_radius" else f"no point ({sol.status})"]
     names = {"primal violation": "primal", "scaled violation": "scaled", "gap": "gap",
+             "dual bound above": "bound above eps",
              "repaired dual residual": "repaired residual", "repaired dual PSD": "repaired PSD"}
     out = []
     for part in cert.failures():
@@ -243,6 +246,10 @@ def table(results, first, everyone_keys):
                      "failed_parts": parts, "worst_min_eig": min(eigs) if eigs else None,
                      "worst_residual": max(resid) if resid else None,
                      "inaccurate": sum(1 for r in done.values() if r["status"] == "inaccurate"),
+                     # inaccurate with a passing certificate: a valid (feasible) bound and gain
+                     "inaccurate_feasible": (sum(1 for r in done.values()
+                                                 if r["status"] == "inaccurate" and r.get("feasible"))
+                                             if any("feasible" in r for r in done.values()) else None),
                      "failed": sum(1 for r in done.values() if r["status"] in ("failed", "error")),
                      "median_ms": 1e3 * statistics.median(times) if times else float("nan"),
                      "first_s": first.get(b), "missed": [f"{c}@{s}" for c, s in missed]})
@@ -295,11 +302,12 @@ def report(raw: dict, chains: str) -> dict:
     n_states = len(next(iter(base.values())))
     print(f"\n{n_states} states of {len(suite())} problems; certified by some backend: {len(keys)}")
     print(f"{'backend':22s} {'measured':>8s} {'certified':>9s} {'opt':>4s} {'inf':>4s} {'inacc':>5s} {'fail':>4s} "
-          f"{'median ms':>10s} {'first s':>8s}  missed (certified elsewhere)")
+          f"{'feas':>4s} {'median ms':>10s} {'first s':>8s}  missed (certified elsewhere)")
     for r in rows:
         first = "" if r["first_s"] is None else f"{r['first_s']:.2f}"
         print(f"{r['backend']:22s} {r['measured']:8d} {r['certified']:9d} {r['optimal']:4d} {r['infeasible']:4d} "
-              f"{r['inaccurate']:5d} {r['failed']:4d} {r['median_ms']:10.1f} {first:>8s}  "
+              f"{r['inaccurate']:5d} {r['failed']:4d} {'-' if r['inaccurate_feasible'] is None else r['inaccurate_feasible']:>4} "
+              f"{r['median_ms']:10.1f} {first:>8s}  "
               f"{', '.join(r['missed'][:8])}{' ...' if len(r['missed']) > 8 else ''}")
     print("\nrepaired dual over all solves with one (worst min_b lambda_min(Z_b)/max|lambda(Z_b)|, worst "
           "residual relative to rounding scale) and the failing parts of the status rule (states):")
