@@ -6,7 +6,9 @@ Every backend is set up once per suite problem (``sdmpc.examples.suite()``: 24 p
 states each) and solved cold at each state, with ``prove_infeasibility=False``. A solve counts
 as *certified* when its status is "optimal" or it returns a verified Farkas ray (which the
 chain, or ``solve_lmi``, then hands to the exact proof; its cost is not part of these times). The table gives per backend the certified count, the
-median solve time (wall time of ``solver.solve``: solver plus sdmpc's certificate), and apart
+median solve time (wall time of ``solver.solve``: solver plus sdmpc's certificate, without the
+form's dual anchors, computed once per form by the first solve that needs them and shared by
+the backends measured on it: recorded apart as ``anchor_s``), and apart
 from it the first solve of the process (which for ``ipm`` loads or compiles the numba kernel).
 Chain rows (``a+b``) are composed from the members' solves of the same run: the answer of the
 first member that certifies, time = the members' times up to it — exactly what the chain does.
@@ -37,6 +39,7 @@ import numpy as np
 
 import sdmpc
 from sdmpc.examples.suite import STATE_LABELS, suite, suite_examples
+from sdmpc.formulation.dual_repair import anchor_seconds
 
 ROOT = Path(__file__).resolve().parents[1]
 STATES_FILE = ROOT / "sdmpc" / "examples" / "suite_states.json"
@@ -156,9 +159,13 @@ def measure(backends, budget: float, x0_only: tuple, only=None) -> dict:
                 if t_case > budget or (b in x0_only and label != "x0"):
                     results[b][key] = None
                     continue
+                a0 = anchor_seconds(form)
                 t0 = time.perf_counter()
                 sol = solver.solve(x)
-                dt = time.perf_counter() - t0
+                # the dual anchors are computed once per form, by whichever solve needs them
+                # first; backends measured on the same form share them, so they are timed apart
+                anchor_s = anchor_seconds(form) - a0
+                dt = time.perf_counter() - t0 - anchor_s
                 t_case += dt
                 if b not in first:
                     first[b] = dt
@@ -170,6 +177,7 @@ def measure(backends, budget: float, x0_only: tuple, only=None) -> dict:
                 if status == "no_point_within_radius" and sol.farkas is not None and sol.farkas.verified:
                     status = "ray"
                 results[b][key] = {"status": status, "eps": float(sol.eps), "time": dt, "first": rec_first,
+                                   "anchor_s": anchor_s,
                                    "backend": sol.backend, "max_violation": float(sol.max_violation),
                                    "gap": sol.gap, "dual_residual": sol.dual_residual,
                                    "failures": _failed_parts(sol),
