@@ -27,3 +27,22 @@ def test_chain_errors(cstr_form):
         sdmpc.backends.get("clarabel+cvxopt").setup(cstr_form, tol_fees=1e-9)
     chain = sdmpc.backends.get("clarabel+cvxopt").setup(cstr_form, tol_feas=1e-9, maxiters=50)
     assert chain.solvers[0].options == {"tol_feas": 1e-9} and chain.solvers[1].options == {"maxiters": 50}
+
+
+def test_a_chain_refutes_a_point_with_another_members_exact_dual():
+    """spring-mass-k3.09 at x0 (benchmarks/README.md, 2026-12-18): sdpa's point passes the primal
+    measures with eps 5.18e5 and its own repaired dual bounds nothing, but ipm's exact dual bounds
+    the optimum at ~1.48e6 (weak duality holds for any exactly feasible dual): the chain does not
+    return sdpa's point as feasible. cvxopt certifies the optimum 3130097.19 there, above every bound."""
+    if sdmpc.backends.reason("sdpa") is not None:
+        pytest.skip("sdpa not installed")
+    case = next(c for c in sdmpc.examples.suite() if c.name == "spring-mass-k3.09")
+    form = sdmpc.formulate(case.problem)
+    x = case.states["x0"]
+    alone = sdmpc.backends.get("sdpa").setup(form, prove_infeasibility=False).solve(x)
+    assert alone.status == "inaccurate" and alone.certificate.feasible          # on its own: "feasible"
+    sol = sdmpc.backends.get("ipm+sdpa").setup(form, prove_infeasibility=False).solve(x)
+    assert sol.backend == "sdpa" and sol.certificate.primal_within_tolerance
+    assert not sol.certificate.feasible and sol.certificate.bound_excess > 1.0
+    assert any("ipm's exact dual bounds the optimum" in n for n in sol.notes)
+    assert sol.eps * (1 + sol.certificate.bound_excess) <= 3130097.19 * (1 + 1e-6)

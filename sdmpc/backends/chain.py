@@ -3,10 +3,15 @@ previous gave no certified answer.
 
 Each member is set up once on the same ConicForm, with the options it accepts (an option goes to
 every member that accepts it; one that no member accepts is an error). A solve returns the first member's
-solution that is "optimal" or (proved) "infeasible"; if none is, the first certified
-feasible ("inaccurate" with a passing certificate) one, else the first verified Farkas ray
+solution that is "optimal" or (proved) "infeasible"; if none is, the certified feasible
+("inaccurate" with a passing certificate) one of least eps (each is a valid upper bound: the
+least is the best gain and cost bound), else the first verified Farkas ray
 turned into an exact proof (members never prove; the chain does, once, unless set up with
-``prove_infeasibility=False``), else the last member's answer. The
+``prove_infeasibility=False``), else the last member's answer. Before a feasible point is
+chosen, every member's exact repaired dual bounds the optimum (weak duality holds for any
+exactly feasible dual, whichever solver it came from): a point whose eps~ lies below the best
+of those bounds by more than TOL_GAP is refuted (``Certificate.bound_excess``), as its own dual
+would refute it. The
 solution says which member answered (``sol.backend``) and the chain notes which failed.
 Useful as a robust default for closed loops: e.g. Clarabel, fast but fragile on the CSTR at
 large temperature states, backed by CVXOPT, slower but certified there.
@@ -16,6 +21,9 @@ from __future__ import annotations
 import time
 from typing import ClassVar
 
+import numpy as np
+
+from ..formulation.certificate import TOL_GAP
 from .base import Solver
 from .registry import get, reason
 
@@ -76,19 +84,50 @@ class ChainBackend(Solver):
     def solve_conic(self, h):
         return self.solvers[0].solve_conic(h)
 
+    def _refute(self, sols, x, M_prev) -> None:
+        """Raise each solution's ``bound_excess`` to the best exact lower bound of all members'
+        repaired duals (all are dual points of the same form: a relaxed solve's is padded)."""
+        h = None
+        bounds = []
+        for s in sols:
+            c = s.certificate
+            if c is not None and c.dual_exact and c.repaired_Z is not None:
+                if h is None:
+                    h = self.form.rhs(self.form.theta(s.x, M_prev)[0])
+                bounds.append((-float(h @ c.repaired_Z), s.backend))
+        if not bounds:
+            return
+        bound, who = max(bounds)
+        for s in sols:
+            c = s.certificate
+            if c is None or s.y is None or not np.all(np.isfinite(s.y)):
+                continue
+            cy = float(self.form.c @ s.y)
+            if cy == 0:
+                continue
+            excess = max(0.0, (bound - cy) / abs(cy))
+            if excess > TOL_GAP and excess > (c.bound_excess or 0.0):
+                was = c.feasible
+                c.bound_excess = excess
+                if was:
+                    s.notes.append(f"chain {self.name}: {who}'s exact dual bounds the optimum {excess:.2e} above "
+                                   f"this eps~ (relative): the point is not feasible")
+
     def solve(self, x, *, M_prev=None):
         t0 = time.perf_counter()
-        tried, feasible, ray, sol = [], None, None, None
+        tried, feasible, ray, sol, sols = [], None, None, None, []
         for solver in self.solvers:
             sol = solver.solve(x, M_prev=M_prev)
             if sol.status in ("optimal", "infeasible"):
                 break
             tried.append(f"{solver.name}: {sol.status}")
-            if feasible is None and sol.certificate is not None and sol.certificate.feasible:
-                feasible = sol
+            sols.append(sol)
             if ray is None and sol.status == "no_point_within_radius":
                 ray = (solver, sol)
         else:
+            self._refute(sols, x, M_prev)
+            feasible = min((s for s in sols if s.certificate is not None and s.certificate.feasible),
+                           key=lambda s: s.eps, default=None)
             if feasible is None and ray is not None and self.prove_infeasibility:
                 ray[0].prove(ray[1])
             sol = feasible or (ray[1] if ray is not None and ray[1].status == "infeasible" else sol)
