@@ -61,8 +61,10 @@ def test_verdicts():
     assert not ClosedLoopMetrics(kind="online", **base).failed
     over = {**base, "J": 10.0 * (1 + 2 * GAMMA_SLACK)}
     assert ClosedLoopMetrics(kind="online", **over).cost_exceeded
-    # the off-line table's eps_1 is no bound (Theorem 2: stability only), the nominal MPC has none
-    assert not ClosedLoopMetrics(kind="offline", **over).failed
+    # the off-line table's gamma0 is its cost bound (V_i0(x0) + the inner eps), judged as the
+    # on-line MPC's; the nominal MPC has none
+    assert ClosedLoopMetrics(kind="offline", **over).cost_exceeded
+    assert not ClosedLoopMetrics(kind="nominal", **over).failed
     out = {**base, "max_constraint": 1 + 2 * CONSTRAINT_SLACK}
     assert ClosedLoopMetrics(kind="offline", **out).constraint_violated
     assert not ClosedLoopMetrics(kind="nominal", **out).failed

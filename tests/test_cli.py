@@ -62,7 +62,7 @@ def test_simulate_offline_build_and_run(tmp_path, capsys):
     assert main(["offline", "run", "--table", str(table), "--example", "inverted-pendulum", "--t-final", "0.5",
                  "--sampling", "constant:0.1", "--uncertainty", "vertex:3"]) == 0
     out = capsys.readouterr().out
-    assert "OfflineMPC" in out and "eps_1 (no bound: Theorem 2)" in out
+    assert "OfflineMPC" in out and "cost bound V_i0(x0) + sum eps_i" in out
     # a table refuses another problem
     assert main(["offline", "run", "--table", str(table), "--example", "cstr", "--t-final", "0.5"]) == 2
 

@@ -28,9 +28,10 @@ __all__ = ["CONTROLLERS", "ROBUST", "GUARANTEED", "CONSTRAINT_SLACK", "GAMMA_SLA
 CONTROLLERS = ("online", "offline", "nominal")
 #: kinds certified for every vertex and every interval <= delta_max: their constraints must hold
 ROBUST = ("online", "offline")
-#: the kind whose cost is bounded by Theorem 1: J <= gamma(t0) (Theorem 2 gives the table
-#: stability only, so J / eps_1 is reported, never judged)
-GUARANTEED = ("online",)
+#: the kinds whose cost is bounded: the on-line MPC by Theorem 1, J <= gamma(t0); the off-line
+#: table by its cost_bound(x0) = V_i0(x0) + the inner entries' eps (Theorem 2 alone gives
+#: stability only: J <= eps_1 is not claimed)
+GUARANTEED = ("online", "offline")
 #: between-sample constraint check tolerance (integration accuracy)
 CONSTRAINT_SLACK = 1e-6
 
@@ -81,7 +82,7 @@ class ClosedLoopMetrics:
 
     kind: str                      # controller_kind of the controller
     J: float                       # the cost integral over [0, t_final]
-    gamma0: float | None           # initial_bound: gamma(t0) on-line, eps_1 off-line, else None
+    gamma0: float | None           # initial_bound: gamma(t0) on-line, cost_bound(x0) off-line, else None
     max_constraint: float          # max |C x + D u| between samples
     steps: int
     fallbacks: int                 # steps whose record says the previous (K, P) was kept
@@ -95,7 +96,7 @@ class ClosedLoopMetrics:
 
     @property
     def cost_exceeded(self) -> bool:
-        """The on-line MPC's guarantee J <= gamma(t0) failed."""
+        """The guarantee J <= gamma0 failed (on-line: gamma(t0); off-line: the table's cost bound)."""
         return self.kind in GUARANTEED and self.gamma0 is not None and bool(exceeds_bound(self.J, self.gamma0))
 
     @property
@@ -113,7 +114,7 @@ def evaluate(traj, controller, x0) -> ClosedLoopMetrics:
     """The metrics and verdicts of ``traj``, simulated with ``controller`` from ``x0``."""
     times = traj.controller_times
     return ClosedLoopMetrics(
-        kind=controller_kind(controller), J=float(traj.cost), gamma0=initial_bound(controller),
+        kind=controller_kind(controller), J=float(traj.cost), gamma0=initial_bound(controller, x0),
         max_constraint=float(traj.max_constraint), steps=len(traj.steps), fallbacks=int(traj.n_fallbacks),
         step_time_median_s=float(np.median(times)) if times.size else None,
         converged=bool(np.linalg.norm(traj.x_final) <= CONVERGED_RATIO * np.linalg.norm(x0)))

@@ -256,9 +256,9 @@ def compare_closed_loop(example, backends=None, controllers=("online",), *, seed
     (keys :data:`CLOSED_LOOP_FIELDS`); a controller that raises gets a row with the error.
     ``backends=None``: :data:`sdmpc.backends.DEFAULT_BACKEND` alone.
 
-    ``gamma0`` is gamma(t0) of the on-line MPC (a certified bound: J <= gamma0), eps_1 of the
-    off-line table (Theorem 2 gives stability only, so J/eps_1 is reported, not checked) and
-    empty for the nominal MPC (no guarantee).
+    ``gamma0`` is the certified bound J <= gamma0: gamma(t0) of the on-line MPC, the off-line
+    table's ``cost_bound(x0)`` (V_i0(x0) + the inner entries' eps; not eps_1, which Theorem 2
+    does not make a bound); empty for the nominal MPC (no guarantee).
     """
     p = example.problem
     x0 = example.x0 if x0 is None else x0

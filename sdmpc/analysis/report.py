@@ -109,7 +109,7 @@ def verdict_line(verdict: dict) -> str:
 
 CLOSED_LOOP_LEGEND = (
     "J: the closed loop's cost. gamma(t0): the on-line MPC's certified bound (J <= gamma(t0)); "
-    "off-line: eps_1, no bound (Theorem 2 gives stability only); nominal: none. max |Cx+Du|: the "
+    "off-line: the table's bound V_i0(x0) + the inner entries' eps (J <= it); nominal: none. max |Cx+Du|: the "
     "largest constraint value between samples (robust controllers: <= 1). step: median "
     "controller time per sample. converged: ||x(t_final)|| <= 1e-2 ||x0||.")
 

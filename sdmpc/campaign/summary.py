@@ -43,8 +43,7 @@ class CampaignSummary:
         if self.duplicates:
             out.append(f"{self.duplicates} duplicated rows of runs already counted were ignored")
         for g in self.groups:
-            ratio = "J/gamma(t0)" if g["controller"] == "online" else ("J/eps_1 (no bound: Theorem 2)"
-                                                                     if g["controller"] == "offline" else "J")
+            ratio = {"online": "J/gamma(t0)", "offline": "J/bound (V_i0(x0) + sum eps_i)"}.get(g["controller"], "J")
             out.append(
                 f"{g['controller']:>8} {g['backend']:>9}: {g['runs']} runs, {g['errors']} errors, "
                 f"{ratio} median {g['ratio_median']:.3g} max {g['ratio_max']:.3g}, "

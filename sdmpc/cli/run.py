@@ -66,7 +66,7 @@ def _run_and_report(args, ex, ctrl, run: dict) -> int:
           f"{len(traj.steps)} steps over {args.t_final:g} s")
     print(f"  J = {traj.cost:.6g}", end="")
     if gamma0 is not None:
-        label = "gamma(t0)" if m.kind in GUARANTEED else "eps_1 (no bound: Theorem 2)"
+        label = {"online": "gamma(t0)", "offline": "cost bound V_i0(x0) + sum eps_i"}.get(m.kind, "bound")
         # gamma(t0) = 0 only at x0 = 0, where J = 0 too: there is no ratio to report
         ratio = "n/a" if m.ratio is None else f"{m.ratio:.3g}"
         print(f", {label} = {gamma0:.6g}, ratio = {ratio}", end="")

@@ -25,14 +25,19 @@ GAMMA_SLACK = 1e-6
 CONVERGED_RATIO = 1e-2
 
 
-def initial_bound(controller) -> float | None:
-    """The cost figure of the run just simulated with ``controller``.
+def initial_bound(controller, x0=None) -> float | None:
+    """The guaranteed cost bound of the run just simulated with ``controller`` from ``x0``.
 
-    gamma(t0) of an :class:`~sdmpc.mpc.online.OnlineMPC` (J <= gamma(t0) is guaranteed);
-    eps_1 of an off-line table (Theorem 2 gives stability only: J / eps_1 is reported, never
-    judged); None for any other controller (no guarantee). Each controller with a bound says so
-    itself, by an ``initial_bound()`` method.
+    gamma(t0) of an :class:`~sdmpc.mpc.online.OnlineMPC` (J <= gamma(t0), Theorem 1); for an
+    off-line table, its ``cost_bound(x0)`` = V_i0(x0) + sum of the inner entries' eps (J is
+    bounded by it for every admissible sampling and uncertainty; eps_1 alone is not a bound,
+    Theorem 2 gives stability only), or eps_1 when no ``x0`` is given; None for any other
+    controller (no guarantee). Each controller with a bound says so itself, by an
+    ``initial_bound()`` method (and ``cost_bound(x0)`` where the bound depends on the state).
     """
+    cost_bound = getattr(controller, "cost_bound", None)
+    if x0 is not None and callable(cost_bound):
+        return float(cost_bound(x0))
     bound = getattr(controller, "initial_bound", None)
     return bound() if callable(bound) else None
 

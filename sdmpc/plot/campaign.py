@@ -5,7 +5,7 @@ __all__ = ["histogram"]
 
 
 def histogram(summary, path) -> None:
-    """PNG histogram of J/gamma(t0) (on-line) and J/eps_1 (off-line) per backend of a
+    """PNG histogram of J/gamma(t0) (on-line) and J/bound (off-line: its cost_bound) per backend of a
     :class:`sdmpc.campaign.CampaignSummary`, written to ``path``."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -16,7 +16,7 @@ def histogram(summary, path) -> None:
     ax = fig.subplots()
     for g in groups:
         ax.hist(g["ratios"], bins=30, alpha=0.6, label=f"{g['controller']} / {g['backend']}")
-    ax.set_xlabel("J / gamma(t0)   (off-line: J / eps_1, not a bound)")
+    ax.set_xlabel("J / guaranteed bound   (on-line: gamma(t0); off-line: V_i0(x0) + sum eps_i)")
     ax.set_ylabel("runs")
     ax.set_title(f"{summary.total} closed-loop runs")
     if groups:
