@@ -307,12 +307,95 @@ def test_cstr_eps_matches_the_reference(cstr_form, cstr, schur):
     assert abs(sol.eps - CSTR_EPS_X0_FINE) <= 1e-6 * CSTR_EPS_X0_FINE, sol.eps
 
 
-@pytest.mark.xfail(strict=True, reason="issue 15's target, not met: the ipm stops 4.8e-7 below the "
-                   "reference at the CSTR's x0 (it met 1e-8 only with fastmath's rounding in one "
-                   "kind of process, benchmarks/README.md)")
 def test_cstr_eps_within_1e8_of_the_reference(cstr_form, cstr):
+    """Issue 15's accuracy target. The Schur complement's Cholesky loses the dual equation in the
+    last iterations at x0 (refined error 1e-7 against a dual residual of 1e-13); the kernel then
+    switches to the QR of the scaled operator (kernel.qr_solve), which ends at -7e-10."""
     sol = sdmpc.backends.get("ipm").setup(cstr_form).solve(cstr.x0)
     assert sol.status == "optimal" and abs(sol.eps - CSTR_EPS_X0_FINE) <= 1e-8 * CSTR_EPS_X0_FINE, sol.eps
+
+
+def _scaled_system(form, spread, seed=0):
+    """The kernel data of ``form`` and a random NT-like scaling R^-1 (lower triangular per block,
+    singular values spread over 10^-spread..1) with right-hand sides of lin_solve."""
+    from sdmpc.backends.ipm import kernel as K
+    from sdmpc.backends.ipm.data import prepare
+
+    d = prepare(form, {})
+    blk, n, N = d.blk, d.c.size, d.Gs[0].size - 1
+    rng = np.random.default_rng(seed)
+    Ri, sym, lsum = np.zeros(N), [], np.zeros(N)
+    for _ in range(4):
+        sym.append(np.zeros(N))
+    for k, o, _, _ in blk:
+        Q, _ = np.linalg.qr(rng.standard_normal((k, k)))
+        A = np.tril(Q @ np.diag(10.0 ** rng.uniform(-spread, 0, k)) @ Q.T)
+        A[np.diag_indices(k)] = np.abs(A[np.diag_indices(k)]) + 10.0 ** -spread
+        Ri[o:o + k * k] = A.ravel()
+        lam = rng.uniform(0.5, 2.0, k)
+        lsum[o:o + k * k] = (2.0 / (lam[:, None] + lam[None, :])).ravel()
+        for v in sym:
+            X = rng.standard_normal((k, k))
+            v[o:o + k * k] = (X + X.T).ravel()
+    RiT = np.zeros(N)
+    K.transpose_scaling(blk, Ri, RiT)
+    return d, Ri, RiT, lsum, sym, rng.standard_normal(n)
+
+
+@pytest.mark.parametrize("spread", [1.0, 4.0])
+def test_qr_direction_solves_the_schur_system(cstr_form, spread):
+    """kernel.qr_solve (the end game's QR of the scaled operator A) solves lin_solve's system:
+    the same direction where H = A^T A is well conditioned, and its dual-equation error
+    G^T dZ - c dtau - r1 stays at rounding level relative to the data."""
+    from sdmpc.backends.ipm import kernel as K
+    from sdmpc.backends.ipm.linalg import cho_solve
+    from sdmpc.backends.ipm.schur import factor
+
+    d, Ri, RiT, lsum, (hh, r2h, rc, _), r1 = _scaled_system(cstr_form, spread)
+    blk, n, N, c = d.blk, d.c.size, d.Gs[0].size - 1, d.c
+    Ns = int(blk[-1, 3] + blk[-1, 0] * (blk[-1, 0] + 1) // 2)
+    Wf, z = np.zeros((8, int(blk[:, 0].max()) ** 2)), (lambda m: np.zeros(m))
+    tau, kappa, r3, rt = 0.7, 0.4, 0.3, 0.2
+    # the reference: the Schur complement H = A^T A from A's columns svec(R^-1 F_i R^-T)
+    Q, R = K.qr_form(d.blk, d.GTs, Ri, np.zeros((n, Ns)), z(N), z(N), Wf)
+    assert K.qr_usable(R)
+    A = np.zeros((Ns, n))
+    G = cstr_form.G.toarray()
+    from sdmpc.backends.ipm.linalg import svec
+    for i in range(n):
+        Fi = z(N)
+        K.scale_blocks(blk, Ri, np.ascontiguousarray(G[:, i]), Fi, Wf)
+        svec(blk, Fi, A[:, i])
+    np.testing.assert_allclose(Q @ R, A, rtol=0, atol=1e-13 * np.abs(A).max())
+    np.testing.assert_allclose(Q.T @ Q, np.eye(n), rtol=0, atol=1e-13)
+    Lm, dm = np.zeros((n, n)), z(n)
+    assert factor(A.T @ A, Lm, dm, True) == 0
+    g, v = z(n), z(n)
+    tN = z(N)
+    K.scale_blocks(blk, RiT, hh, tN, Wf)
+    K.spmv(d.GTs, tN, g)
+    cho_solve(Lm, dm, g + c, v, n)
+    den = (c - g) @ v + hh @ hh + kappa / tau
+    out = []
+    for qr in (False, True):
+        dy, Sh, Zh = z(n), z(N), z(N)
+        if qr:
+            ph, qh, a1, dy1 = z(Ns), z(n), z(n), z(n)
+            den_q = K.qr_prepare(blk, Q, R, c, hh, kappa, tau, ph, qh, a1, dy1, z(n))
+            dt, dk = K.qr_solve(blk, d.Gs, Q, R, ph, qh, a1, dy1, den_q, Ri, hh, c, lsum, tau, kappa, r1,
+                                r2h, r3, rc, rt, z(N), z(N), z(N), z(Ns), z(n), z(n), dy, Sh, Zh, Wf)
+        else:
+            dt, dk = K.lin_solve(blk, d.Gs, d.GTs, Ri, RiT, Lm, dm, hh, c - g, v, den, lsum, tau, kappa, r1,
+                                 r2h, r3, rc, rt, z(N), z(N), z(N), z(n), z(n), dy, Sh, Zh, Wf)
+        err = K.dual_error(blk, d.GTs, c, RiT, r1, dt, Zh, z(N), z(n), Wf)
+        out.append((dy, Zh, dt, dk, err))
+    (dy0, Zh0, dt0, dk0, _), (dy1_, Zh1, dt1, dk1, err1) = out
+    scale = np.abs(A).max() * np.abs(Zh1).max() + np.abs(r1).max() + np.abs(c).max() * abs(dt1)
+    assert err1 <= 1e-13 * scale, (err1, scale)
+    if spread <= 1.0:
+        np.testing.assert_allclose(dy1_, dy0, rtol=0, atol=1e-9 * np.abs(dy0).max())
+        np.testing.assert_allclose(Zh1, Zh0, rtol=0, atol=1e-9 * np.abs(Zh0).max())
+        assert abs(dt1 - dt0) <= 1e-9 * abs(dt0) and abs(dk1 - dk0) <= 1e-9 * abs(dk0)
 
 
 def test_terms_reproduce_casadi_jacobian(cstr):

@@ -88,7 +88,7 @@ def kernel_args(data: KernelData, hi, y0, Z0, mode, ipar=None, hist=None):
     """The argument tuple of :func:`.kernel.hsd` for ``data`` (also used by the profiling hook)."""
     ipar = data.ipar if ipar is None else ipar
     if hist is None:
-        hist = np.full((int(ipar[0]) + 1, 13), np.nan)
+        hist = np.full((int(ipar[0]) + 1, 15), np.nan)
     return (data.blk, data.nu, data.Gs, data.GTs, data.dense, data.struct, data.c, hi, data.L0, data.d0,
             y0, Z0, mode, data.fpar, ipar, hist, data.ws, data.seg)
 
@@ -264,7 +264,8 @@ def solve_hsd(data: KernelData, h, warm, cold_dual=None, max_iter=None) -> RawRe
             print(f"{j:3d} pcost={p[0]:.9g} pres={p[1]:.2e} dres={p[2]:.2e} relgap={p[3]:.2e} "
                   f"compl={p[4]:.2e} tau={p[5]:.2e} kappa={p[6]:.2e}"
                   + (f"  a_aff={p[7]:.3f} sigma={p[8]:.2e} alpha={p[9]:.3f} rot={p[10]:.0f} "
-                     f"eigmin={p[11]:.0f} halv={p[12]:.0f}" if np.isfinite(p[9]) else ""))
+                     f"eigmin={p[11]:.0f} halv={p[12]:.0f} e1={p[13]:.1e}{' qr' if p[14] else ''}"
+                     if np.isfinite(p[9]) else ""))
     if code == kernel.NOTINTERIOR:
         return RawResult(None, None, "failed", status, 0, info=info)
     info.update(iterations=it, pres=pres, dres=dres, relgap=relgap, final_tau=tau, final_kappa=kappa)

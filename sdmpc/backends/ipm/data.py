@@ -39,6 +39,9 @@ DEFAULTS = {
                              # with relative gap and primal residual below warm_gap (well
                              # centred), not from its optimum (4 CSTR closed loops, median warm
                              # iterations: 0.03-0.15 lowest; benchmarks/README.md)
+    "qr_trigger": 1e-7,      # the end game's QR (kernel.qr_solve, small problems: QR_MAX_WORK)
+                             # starts once a refined corrector's dual-equation error exceeds the
+                             # dual residual and qr_trigger (relative, like tol_dual)
     "stall": 3,              # iterations without progress before returning the best iterate
     "schur": "structured",   # "structured": the Schur complement from the form's terms (a form
                              # without terms, e.g. a hand-made conic program, uses "dense");
@@ -49,8 +52,12 @@ DEFAULTS = {
 }
 
 FLOAT_OPTIONS = ("tol_feas", "tol_dual", "tol_gap", "tol_compl", "tol_infeas", "step",
-                 "dual_start", "warm_floor", "warm_floor_dual", "warm_gap")
+                 "dual_start", "warm_floor", "warm_floor_dual", "warm_gap", "qr_trigger")
 SCHUR_MODES = ("structured", "dense")
+#: the kernel's QR end game (kernel.qr_form: LAPACK's QR of the (svec entries Ns x unknowns n)
+#: scaled operator, ~2 Ns n^2 flops and 3 Ns n doubles per iteration once started) is allowed
+#: up to n^2 Ns <= this (the random n = 20 system: 2.0e10, ~450 MB)
+QR_MAX_WORK = 2.5e10
 VAR_CODES = {"M": 0, "L": 1, "N": 2, "eps": EPS_VAR}
 
 
@@ -243,7 +250,8 @@ def prepare(form, options) -> KernelData:
         blk=as_i(blk).reshape(-1, 4), nu=loff, Gs=_csr(G), GTs=_csr(G.T), dense=dense_arrays,
         struct=struct, c=np.ascontiguousarray(form.c, dtype=float), L0=L0, d0=d0,
         fpar=np.ascontiguousarray([opts[k] for k in FLOAT_OPTIONS], dtype=float),
-        ipar=as_i([opts["max_iter"], opts["stall"], SCHUR_DENSE if dense else SCHUR_STRUCTURED]),
+        ipar=as_i([opts["max_iter"], opts["stall"], SCHUR_DENSE if dense else SCHUR_STRUCTURED,
+                   int(n * n * soff <= QR_MAX_WORK)]),
         opts=opts, schur=schur, uses_blas=dense or kmax >= BLAS_FROM or n > CHOL_PANEL,
         segs=segs, seg=seg, ws=np.zeros(total),
     )

@@ -12,7 +12,7 @@ from numba import njit
 
 from . import layout as L
 from .linalg import (JIT, chol, cho_solve, congruence, eig_bounds, eigmin, floor_block, gram,
-                     identity_multiples, matmul, nt, spmv, sq)
+                     identity_multiples, matmul, nt, smat, spmv, sq, svec)
 from .schur import dense_schur, factor, structured_schur, transpose_scaling
 
 # status codes of hsd (index into STATUS); SINGULAR and NOTPD as in .schur
@@ -24,6 +24,7 @@ STATUS = ("max iterations", "optimal", "primal infeasible", "dual infeasible", "
 SCHUR_STRUCTURED, SCHUR_DENSE = 0, 1
 #: iterative refinement steps per corrector direction, and dual restoration steps at the end
 REFINE_STEPS, RESTORE_STEPS = 3, 3
+FORCE_QR = False             # debugging: the QR end game from the first iteration (if allowed)
 
 
 @njit(**JIT)
@@ -191,6 +192,123 @@ def refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kap
         dtau += dt
         dkap += dk
     return dtau, dkap
+
+
+@njit(**JIT)
+def qr_form(blk, GTs, Ri, B, tN, Fb, Wf):
+    """The QR of the scaled operator A = [svec(R^-1 F_i R^-T)] (Ns x n; B holds A^T, one row per
+    unknown): (Q, R) with Q thin (Ns x n, orthonormal columns), from LAPACK. Used in the end
+    game (:func:`qr_solve`)."""
+    n = B.shape[0]
+    ptr, idx, val = GTs
+    tN[:] = 0.0
+    for i in range(n):
+        for j in range(ptr[i], ptr[i + 1]):
+            tN[idx[j]] = val[j]
+        scale_blocks(blk, Ri, tN, Fb, Wf)
+        svec(blk, Fb, B[i])
+        for j in range(ptr[i], ptr[i + 1]):
+            tN[idx[j]] = 0.0
+    Q, R = np.linalg.qr(B.T)
+    return np.ascontiguousarray(Q), np.ascontiguousarray(R)
+
+
+@njit(**JIT)
+def r_solve(R, b, x, transpose):
+    """x = R^-1 b, or R^-T b (transpose), R upper triangular."""
+    n = R.shape[0]
+    if transpose:                    # R^T lower triangular: forward substitution
+        for j in range(n):
+            t = b[j]
+            for i in range(j):
+                t -= R[i, j] * x[i]
+            x[j] = t / R[j, j]
+    else:
+        for j in range(n - 1, -1, -1):
+            t = b[j]
+            for l in range(j + 1, n):
+                t -= R[j, l] * x[l]
+            x[j] = t / R[j, j]
+
+
+@njit(**JIT)
+def qr_prepare(blk, Q, R, c, hh, kappa, tau, ph, qh, a1, dy1, qn):
+    """The dtau part of :func:`qr_solve` (independent of the right-hand side): with
+    hv = svec(h_scaled), qh = Q^T hv, ph = hv - Q qh (its part orthogonal to range(A)),
+    a1 = R^-T c, dy1 = R^-1 (qh + a1); returns the denominator ||a1||^2 + ||ph||^2 + kappa/tau."""
+    n = qh.size
+    svec(blk, hh, ph)
+    qh[:] = np.dot(Q.T, ph)
+    ph -= np.dot(Q, qh)
+    q2 = np.dot(Q.T, ph)                     # twice, as in qr_solve
+    ph -= np.dot(Q, q2)
+    qh += q2
+    r_solve(R, c, a1, True)
+    for i in range(n):
+        qn[i] = qh[i] + a1[i]
+    r_solve(R, qn, dy1, False)
+    return np.dot(a1, a1) + np.dot(ph, ph) + kappa / tau
+
+
+@njit(**JIT)
+def qr_solve(blk, Gs, Q, R, ph, qh, a1, dy1, den, Ri, hh, c, inv_lsum, tau, kappa, r1, r2h, r3, rc, rt,
+             D, Dr, tN, td, a0, qn, dy, Sh, Zh, Wf):
+    """:func:`lin_solve`'s system solved through the QR of the scaled operator A (= Q R) instead of
+    the Schur complement H = A^T A = R^T R, whose condition is A's squared. In svec coordinates,
+    Zh = Dr - A dy - h dtau and A^T Zh = r1 + c dtau give Q^T Zh = R^-T (r1 + c dtau) (a
+    triangular solve: the dual equation's residual is R^T's, not H's), the part of Zh orthogonal
+    to range(A) is that of Dr - h dtau, and dy = R^-1 (Q^T (Dr - h dtau) - Q^T Zh); dtau from
+    the gap row. Zh is taken from this (the dual equation holds to rounding in A's condition),
+    Shat from the primal equation with dy, as in lin_solve (the complementarity equation then
+    holds to that rounding instead)."""
+    n = dy.size
+    for j in range(D.size):
+        D[j] = rc[j] * inv_lsum[j]
+        Dr[j] = D[j] - r2h[j]
+    svec(blk, Dr, td)
+    # the part of Dr orthogonal to range(A), projected twice: Dr's part in range(A) can be
+    # orders of magnitude larger, and one projection leaves eps times that in range(A)
+    qd = np.dot(Q.T, td)
+    td -= np.dot(Q, qd)
+    q2 = np.dot(Q.T, td)
+    td -= np.dot(Q, q2)
+    qd += q2
+    r_solve(R, r1, a0, True)
+    for i in range(n):
+        qn[i] = qd[i] - a0[i]
+    r_solve(R, qn, dy, False)
+    num = np.dot(c, dy) + np.dot(qh, a0) + np.dot(ph, td) - (r3 - rt / tau)
+    dtau = num / den
+    for i in range(n):
+        dy[i] -= dtau * dy1[i]
+        qn[i] = a0[i] + dtau * a1[i]
+    td += np.dot(Q, qn) - dtau * ph
+    smat(blk, td, Zh)
+    spmv(Gs, dy, tN)
+    scale_blocks(blk, Ri, tN, Sh, Wf)
+    for j in range(D.size):
+        Sh[j] += hh[j] * dtau + r2h[j]
+    return dtau, (rt - kappa * dtau) / tau
+
+
+@njit(**JIT)
+def qr_usable(R):
+    """R has no zero (or non-finite) pivot."""
+    for j in range(R.shape[0]):
+        if not (R[j, j] != 0.0 and np.isfinite(R[j, j])):
+            return False
+    return True
+
+
+@njit(**JIT)
+def dual_error(blk, GTs, c, RiT, r1, dtau, Zh, tN, e1, Wf):
+    """||r1 - (G^T (R^-T Zhat R^-1) - c dtau)||_inf: the dual equation's error of a direction."""
+    scale_blocks(blk, RiT, Zh, tN, Wf)
+    spmv(GTs, tN, e1)
+    enorm = 0.0
+    for i in range(e1.size):
+        enorm = max(enorm, abs(r1[i] - (e1[i] - c[i] * dtau)))
+    return enorm
 
 
 @njit(**JIT)
@@ -378,7 +496,8 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
     """
     tol_feas, tol_dual, tol_gap, tol_compl, tol_infeas = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4]
     step, dual_start, warm_floor, warm_floor_dual, warm_gap = fpar[5], fpar[6], fpar[7], fpar[8], fpar[9]
-    max_iter, stall, schur_mode = ipar[0], ipar[1], ipar[2]
+    qr_trigger = fpar[10]
+    max_iter, stall, schur_mode, qr_allowed = ipar[0], ipar[1], ipar[2], ipar[3] != 0
     nb = blk.shape[0]
     n = c.size
     N = hi.size
@@ -399,6 +518,16 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
     tN, Shc, Zhc, zN, Rib = vN[24], vN[25], vN[26], vN[27], vN[28]
     zN[:] = 0.0
     act = np.empty(n, dtype=np.int64)
+    # the QR end game (small problems only, ipar[3]; allocated once per solve)
+    Ns = blk[nb - 1, 3] + blk[nb - 1, 0] * (blk[nb - 1, 0] + 1) // 2
+    nq, Nq = (n, Ns) if qr_allowed else (0, 0)
+    Bq = np.empty((nq, Nq))
+    Qq, Rq = np.empty((Nq, nq)), np.empty((nq, nq))
+    qh, a1, dy1, a0, qn = np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq)
+    ph, td = np.empty(Nq), np.empty(Nq)
+    Fb = np.zeros(N if qr_allowed else 0)
+    use_qr = qr_allowed and FORCE_QR
+    den_q = 1.0
     cnt = np.zeros(3, dtype=np.int64)
     hiso = np.empty(nb)
     identity_multiples(blk, hi, hiso)
@@ -452,6 +581,7 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
         sz = np.dot(S, Z)
         mu = (sz + tau * kappa) / (nu + 1)
         pcost = cy / tau
+        dres_abs = dres
         pres = pres / tau / hscale
         dres = dres / tau / cscale
         relgap = abs(cy + hz) / tau / max(1.0, abs(pcost))
@@ -498,18 +628,28 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
         # an indefinite H (rounding, near the optimum) is regularised: the refinement of the
         # corrector removes the regularisation's error from the direction while it contracts,
         # and the best iterate is returned when rounding stops the progress (stall)
-        code = schur_and_factor(schur_mode, blk, dense, struct, Ri, RiT, ws, seg, act, H, Lm, dm, Wf, True)
-        if code != 0:
-            status = code
-            break
+        # once the Schur complement's solve has lost the dual equation (below), the directions
+        # come from the QR of the scaled operator for the rest of the solve
+        if use_qr:
+            transpose_scaling(blk, Ri, RiT)
+            Qq, Rq = qr_form(blk, GTs, Ri, Bq, tN, Fb, Wf)
+            use_qr = qr_usable(Rq)
+        if not use_qr:
+            code = schur_and_factor(schur_mode, blk, dense, struct, Ri, RiT, ws, seg, act, H, Lm, dm, Wf, True)
+            if code != 0:
+                status = code
+                break
         scaled(blk, Ri, lam, hi, hiso, rp, hh, rph, lam2, inv_lsum, inv_sqrt, Wf, wv)
-        scale_blocks(blk, RiT, hh, tN, Wf)         # g = G^T (R^-T h_scaled R^-1)
-        spmv(GTs, tN, cmg)
-        for i in range(n):
-            tmpn[i] = cmg[i] + c[i]
-            cmg[i] = c[i] - cmg[i]
-        cho_solve(Lm, dm, tmpn, v, n)
-        den = np.dot(cmg, v) + np.dot(hh, hh) + kappa / tau
+        if use_qr:
+            den_q = qr_prepare(blk, Qq, Rq, c, hh, kappa, tau, ph, qh, a1, dy1, qn)
+        else:
+            scale_blocks(blk, RiT, hh, tN, Wf)         # g = G^T (R^-T h_scaled R^-1)
+            spmv(GTs, tN, cmg)
+            for i in range(n):
+                tmpn[i] = cmg[i] + c[i]
+                cmg[i] = c[i] - cmg[i]
+            cho_solve(Lm, dm, tmpn, v, n)
+            den = np.dot(cmg, v) + np.dot(hh, hh) + kappa / tau
 
         # ------------------------------------------------------ predictor
         for i in range(n):
@@ -517,8 +657,12 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
         for j in range(N):
             r2h[j] = -rph[j]
             rc[j] = -lam2[j]
-        dtau, dkap = lin_solve(blk, Gs, GTs, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h,
-                               -rg, rc, -tau * kappa, D, Dr, tN, tmpn, u, dy, Sh, Zh, Wf)
+        if use_qr:
+            dtau, dkap = qr_solve(blk, Gs, Qq, Rq, ph, qh, a1, dy1, den_q, Ri, hh, c, inv_lsum, tau, kappa,
+                                  r1, r2h, -rg, rc, -tau * kappa, D, Dr, tN, td, a0, qn, dy, Sh, Zh, Wf)
+        else:
+            dtau, dkap = lin_solve(blk, Gs, GTs, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1,
+                                   r2h, -rg, rc, -tau * kappa, D, Dr, tN, tmpn, u, dy, Sh, Zh, Wf)
         a_aff = step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa, 1.0, Wf, wv, cnt)
         # a_aff rounded down to a multiple of 1/8: the stronger centring took fewer
         # iterations on warm closed loops
@@ -538,11 +682,29 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
             r2[j] = f1 * rp[j]
             r2h[j] = f1 * rph[j]
         r3 = f1 * rg
-        dtau, dkap = lin_solve(blk, Gs, GTs, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r2h,
-                               r3, rc, rt, D, Dr, tN, tmpn, u, dy, Sh, Zh, Wf)
-        dtau, dkap = refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r3,
-                            dtau, dkap, D, Dr, tN, tmpn, u, dy, Sh, Zh, zN, e1, dyc, Shc, Zhc, Wf,
-                            REFINE_STEPS)
+        if use_qr:
+            dtau, dkap = qr_solve(blk, Gs, Qq, Rq, ph, qh, a1, dy1, den_q, Ri, hh, c, inv_lsum, tau, kappa,
+                                  r1, r2h, r3, rc, rt, D, Dr, tN, td, a0, qn, dy, Sh, Zh, Wf)
+            e_dual = dual_error(blk, GTs, c, RiT, r1, dtau, Zh, tN, e1, Wf)
+        else:
+            dtau, dkap = lin_solve(blk, Gs, GTs, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1,
+                                   r2h, r3, rc, rt, D, Dr, tN, tmpn, u, dy, Sh, Zh, Wf)
+            dtau, dkap = refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1,
+                                r3, dtau, dkap, D, Dr, tN, tmpn, u, dy, Sh, Zh, zN, e1, dyc, Shc, Zhc, Wf,
+                                REFINE_STEPS)
+            e_dual = dual_error(blk, GTs, c, RiT, r1, dtau, Zh, tN, e1, Wf)
+            if qr_allowed and e_dual > max(dres_abs, qr_trigger * tau * cscale):
+                # the refined direction would raise the dual residual above its own level:
+                # redo it (and the rest of the solve) through the QR of the scaled operator
+                Qq, Rq = qr_form(blk, GTs, Ri, Bq, tN, Fb, Wf)
+                if qr_usable(Rq):
+                    use_qr = True
+                    den_q = qr_prepare(blk, Qq, Rq, c, hh, kappa, tau, ph, qh, a1, dy1, qn)
+                    dtau, dkap = qr_solve(blk, Gs, Qq, Rq, ph, qh, a1, dy1, den_q, Ri, hh, c, inv_lsum, tau,
+                                          kappa, r1, r2h, r3, rc, rt, D, Dr, tN, td, a0, qn, dy, Sh, Zh, Wf)
+                    e_dual = dual_error(blk, GTs, c, RiT, r1, dtau, Zh, tN, e1, Wf)
+        hist[it, 13] = e_dual
+        hist[it, 14] = 1.0 if use_qr else 0.0
         alpha = min(1.0, step * step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa,
                                             1.0 / step, Wf, wv, cnt))
         if alpha < 0.5 * a_aff:
@@ -550,12 +712,17 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
             # warm starts: alpha ~ 0.01 against a_aff ~ 0.6); then try the direction without it
             for j in range(N):
                 rc[j] = -lam2[j] + sigma * mu * eye[j]
-            dtau2, dkap2 = lin_solve(blk, Gs, GTs, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa,
-                                     r1, r2h, r3, rc, -tau * kappa + sigma * mu, D, Dr, tN, tmpn, u, dy2,
-                                     Sh2, Zh2, Wf)
-            dtau2, dkap2 = refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1,
-                                  r3, dtau2, dkap2, D, Dr, tN, tmpn, u, dy2, Sh2, Zh2, zN, e1, dyc, Shc, Zhc, Wf,
-                                  REFINE_STEPS)
+            if use_qr:
+                dtau2, dkap2 = qr_solve(blk, Gs, Qq, Rq, ph, qh, a1, dy1, den_q, Ri, hh, c, inv_lsum, tau,
+                                        kappa, r1, r2h, r3, rc, -tau * kappa + sigma * mu, D, Dr, tN, td, a0, qn,
+                                        dy2, Sh2, Zh2, Wf)
+            else:
+                dtau2, dkap2 = lin_solve(blk, Gs, GTs, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa,
+                                         r1, r2h, r3, rc, -tau * kappa + sigma * mu, D, Dr, tN, tmpn, u, dy2,
+                                         Sh2, Zh2, Wf)
+                dtau2, dkap2 = refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa,
+                                      r1, r3, dtau2, dkap2, D, Dr, tN, tmpn, u, dy2, Sh2, Zh2, zN, e1, dyc, Shc,
+                                      Zhc, Wf, REFINE_STEPS)
             a2 = min(1.0, step * step_length(blk, Sh2, Zh2, inv_sqrt, dtau2, dkap2, tau, kappa,
                                              1.0 / step, Wf, wv, cnt))
             if a2 > alpha:
