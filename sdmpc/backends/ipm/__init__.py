@@ -24,6 +24,11 @@ method:
   gets up to three steps of **iterative refinement** on the dual and gap equations (the ones
   the Schur complement solves; the others hold by construction), and the method returns its
   best iterate when rounding stops the progress ("stalled");
+* once a refined corrector still violates the dual equation by more than the dual residual and
+  ``qr_trigger`` (relative), the rest of the solve takes its directions from a **QR
+  factorisation of the scaled operator** A (LAPACK, :func:`.kernel.qr_solve`) instead of the
+  Cholesky factor of H = A^T A, whose condition is A's squared (small and medium problems only:
+  ``data.QR_MAX_WORK``);
 * the returned dual gets a **dual restoration**: Z <- Z - V G(w) V with H w the dual residual in
   the metric of that iterate's NT scaling, kept while Z stays positive definite and the
   residual falls (:func:`.kernel.restore_dual`);
@@ -53,7 +58,7 @@ from ..base import Solver
 from ..contract import RawResult
 from ..jit import announce_first_use, first_use_note
 from . import kernel
-from .data import DEFAULTS, FLOAT_OPTIONS, KernelData, prepare
+from .data import DEFAULTS, FLOAT_OPTIONS, QR_MAX_WORK, KernelData, prepare
 from .profile import profile_iteration
 
 __all__ = ["IpmBackend", "DEFAULTS", "profile_iteration", "load_kernel", "RETRY_TOL_DUAL"]
@@ -182,24 +187,30 @@ class IpmBackend(Solver):
         """An "inaccurate" solution gets one more solve with the dual tolerance
         :data:`RETRY_TOL_DUAL`: its best iterate is then one whose dual residual had not yet
         grown (near the optimum the Schur complement's rounding makes it grow), which the
-        repair can absorb; the first solution is kept unless the second is optimal."""
+        repair can absorb. The second solve also allows the kernel's QR end game up to
+        data.QR_MAX_WORK (the first solve only up to QR_FIRST_WORK): the directions then keep
+        the dual equation where the Schur complement's Cholesky loses it. The first solution is
+        kept unless the second is optimal."""
         if sol.status != "inaccurate" or self._data.fpar[_TOL_DUAL] <= RETRY_TOL_DUAL:
             return sol
-        saved = [(d, d.fpar) for d in (self._data, self._data_relaxed) if d is not None]
-        for d, fpar in saved:
+        saved = [(d, d.fpar, d.ipar) for d in (self._data, self._data_relaxed) if d is not None]
+        for d, fpar, ipar in saved:
             d.fpar = fpar.copy()
             d.fpar[_TOL_DUAL] = RETRY_TOL_DUAL
+            d.ipar = ipar.copy()
+            d.ipar[3] = int(d.qr_work <= QR_MAX_WORK)
         try:
             again = super().solve(x, M_prev=M_prev)
         finally:
-            for d, fpar in saved:
-                d.fpar = fpar
+            for d, fpar, ipar in saved:
+                d.fpar, d.ipar = fpar, ipar
+        what = f"tol_dual={RETRY_TOL_DUAL:g}" + (" and the QR end game" if self._data.qr_work <= QR_MAX_WORK else "")
         if again.status == "optimal":
-            again.notes.append(f"certified by a second solve with tol_dual={RETRY_TOL_DUAL:g} (the first: "
+            again.notes.append(f"certified by a second solve with {what} (the first: "
                                f"{sol.reason})")
             again.wall_time += sol.wall_time
             return again
-        sol.notes.append(f"a second solve with tol_dual={RETRY_TOL_DUAL:g} did not certify either")
+        sol.notes.append(f"a second solve with {what} did not certify either")
         return sol
 
     def _run(self, data, h):

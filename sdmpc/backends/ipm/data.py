@@ -55,8 +55,14 @@ FLOAT_OPTIONS = ("tol_feas", "tol_dual", "tol_gap", "tol_compl", "tol_infeas", "
                  "dual_start", "warm_floor", "warm_floor_dual", "warm_gap", "qr_trigger")
 SCHUR_MODES = ("structured", "dense")
 #: the kernel's QR end game (kernel.qr_form: LAPACK's QR of the (svec entries Ns x unknowns n)
-#: scaled operator, ~2 Ns n^2 flops and 3 Ns n doubles per iteration once started) is allowed
-#: up to n^2 Ns <= this (the random n = 20 system: 2.0e10, ~450 MB)
+#: scaled operator, ~4 Ns n^2 flops and 3 Ns n doubles per iteration once started): in every
+#: solve up to n^2 Ns <= QR_FIRST_WORK (the CSTR: 1.4e5) and from QR_ALWAYS_WORK to QR_MAX_WORK
+#: (random n = 16: 5.4e9, where every measured first solve without it ended "inaccurate"; n = 20:
+#: 2.0e10, ~450 MB); in between (random n = 8: 1.0e8, n = 12: 1.0e9, where the QR's 0.05-0.3 s
+#: per iteration would double a step that is mostly certified without it) only in the second
+#: solve of a point the first left "inaccurate" (IpmBackend._retry_dual). benchmarks/README.md
+QR_FIRST_WORK = 1e7
+QR_ALWAYS_WORK = 3e9
 QR_MAX_WORK = 2.5e10
 VAR_CODES = {"M": 0, "L": 1, "N": 2, "eps": EPS_VAR}
 
@@ -84,6 +90,7 @@ class KernelData:
     segs: list               # the workspace layout (layout.segments)
     seg: np.ndarray
     ws: np.ndarray           # the kernel's workspace: one solve at a time per backend instance
+    qr_work: float = 0.0     # n^2 Ns: the size of the QR end game (QR_FIRST_WORK, QR_MAX_WORK)
 
 
 def check_options(options: dict) -> dict:
@@ -251,7 +258,8 @@ def prepare(form, options) -> KernelData:
         struct=struct, c=np.ascontiguousarray(form.c, dtype=float), L0=L0, d0=d0,
         fpar=np.ascontiguousarray([opts[k] for k in FLOAT_OPTIONS], dtype=float),
         ipar=as_i([opts["max_iter"], opts["stall"], SCHUR_DENSE if dense else SCHUR_STRUCTURED,
-                   int(n * n * soff <= QR_MAX_WORK)]),
+                   int(n * n * soff <= QR_FIRST_WORK or QR_ALWAYS_WORK <= n * n * soff <= QR_MAX_WORK)]),
+        qr_work=float(n * n * soff),
         opts=opts, schur=schur, uses_blas=dense or kmax >= BLAS_FROM or n > CHOL_PANEL,
         segs=segs, seg=seg, ws=np.zeros(total),
     )
