@@ -27,8 +27,8 @@ method:
 * once a refined corrector still violates the dual equation by more than the dual residual and
   ``qr_trigger`` (relative), the rest of the solve takes its directions from a **QR
   factorisation of the scaled operator** A (LAPACK, :func:`.kernel.qr_solve`) instead of the
-  Cholesky factor of H = A^T A, whose condition is A's squared (small and medium problems only:
-  ``data.QR_MAX_WORK``);
+  Cholesky factor of H = A^T A, whose condition is A's squared (by problem size: in every solve
+  of small and large problems, in the second solve of medium ones; ``data.QR_*_WORK``);
 * the returned dual gets a **dual restoration**: Z <- Z - V G(w) V with H w the dual residual in
   the metric of that iterate's NT scaling, kept while Z stays positive definite and the
   residual falls (:func:`.kernel.restore_dual`);
