@@ -68,7 +68,14 @@ __all__ = ["IpmBackend", "DEFAULTS", "profile_iteration", "load_kernel", "RETRY_
 #: after the repair"): 1e-8 certified the pendulum's x0 (gap 4.0e-5 -> 2.7e-9) and the
 #: cart-pendulum's loop state, but as the only tolerance it lost the aircraft's tiny state
 RETRY_TOL_DUAL = 1e-8
+#: ... and its primal tolerance (at most) when the first solve's primal certificate failed: with
+#: the QR end game's clean dual a solve can meet the stopping rule at a primal point whose
+#: Jacobi-scaled violation fails the certificate (suite state random-n3-m2-v4-stable-s4 edge-in:
+#: 1.13e-6 at tol_feas 1e-11, 1.3e-7 at 1e-13); for every other "inaccurate" it stays (on the
+#: suite, tol_feas 1e-13 in every second solve lost spring-mass-k3.09's loop-2 state)
+RETRY_TOL_FEAS = 1e-13
 _TOL_DUAL = FLOAT_OPTIONS.index("tol_dual")
+_TOL_FEAS = FLOAT_OPTIONS.index("tol_feas")
 
 
 def load_kernel(data: KernelData) -> float:
@@ -189,14 +196,18 @@ class IpmBackend(Solver):
         grown (near the optimum the Schur complement's rounding makes it grow), which the
         repair can absorb. The second solve also allows the kernel's QR end game up to
         data.QR_MAX_WORK (the first solve only up to QR_FIRST_WORK): the directions then keep
-        the dual equation where the Schur complement's Cholesky loses it. The first solution is
-        kept unless the second is optimal."""
+        the dual equation where the Schur complement's Cholesky loses it; where the first
+        solution's primal certificate failed, also tol_feas <= :data:`RETRY_TOL_FEAS`. The first
+        solution is kept unless the second is optimal."""
         if sol.status != "inaccurate" or self._data.fpar[_TOL_DUAL] <= RETRY_TOL_DUAL:
             return sol
         saved = [(d, d.fpar, d.ipar) for d in (self._data, self._data_relaxed) if d is not None]
+        primal = sol.certificate is not None and not sol.certificate.feasible
         for d, fpar, ipar in saved:
             d.fpar = fpar.copy()
             d.fpar[_TOL_DUAL] = RETRY_TOL_DUAL
+            if primal:
+                d.fpar[_TOL_FEAS] = min(d.fpar[_TOL_FEAS], RETRY_TOL_FEAS)
             d.ipar = ipar.copy()
             d.ipar[3] = int(d.qr_work <= QR_MAX_WORK)
         try:
@@ -204,7 +215,8 @@ class IpmBackend(Solver):
         finally:
             for d, fpar, ipar in saved:
                 d.fpar, d.ipar = fpar, ipar
-        what = f"tol_dual={RETRY_TOL_DUAL:g}" + (" and the QR end game" if self._data.qr_work <= QR_MAX_WORK else "")
+        what = (f"tol_dual={RETRY_TOL_DUAL:g}" + (f", tol_feas <= {RETRY_TOL_FEAS:g}" if primal else "")
+                + (" and the QR end game" if self._data.qr_work <= QR_MAX_WORK else ""))
         if again.status == "optimal":
             again.notes.append(f"certified by a second solve with {what} (the first: "
                                f"{sol.reason})")
