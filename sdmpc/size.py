@@ -62,6 +62,11 @@ _COLOURS_PER_UNKNOWN = 0.25             # colours of G's pattern per unknown (me
 EXACT_JACOBIAN_UP_TO = 200
 
 
+#: the largest unknowns^2 x svec entries for which the ipm may run its QR end game
+#: (sdmpc.backends.ipm.data.QR_MAX_WORK; the guard sits below the backends, hence the copy, which
+#: tests/test_size.py checks)
+IPM_QR_MAX_WORK = 2.5e10
+
 @dataclass(frozen=True)
 class SizeEstimate:
     """Sizes and estimated costs of formulating one problem (see the module docstring)."""
@@ -78,6 +83,8 @@ class SizeEstimate:
     seconds: float              # formulate's estimated CPU time
     ipm_bytes: float            # the ipm backend's arrays: 8 (3 unknowns^2 + full coordinates^2)
     dense_G_bytes: float        # unknowns x stacked entries x 8 (schur="dense")
+    ipm_qr_bytes: float = 0.0   # the ipm's QR end game, allocated per solve: 8 x 3 x svec x unknowns
+                                # where it may run (unknowns^2 svec <= IPM_QR_MAX_WORK), else 0
 
     @property
     def schur_flops(self) -> float:
@@ -88,7 +95,8 @@ class SizeEstimate:
         return (f"n = {self.n}, m = {self.m}, {self.vertices} vertices, {self.rows} constraint rows: "
                 f"{self.unknowns} unknowns, {self.stacked_entries} stacked block entries (largest block "
                 f"{self.largest_block}), ~{self.nonzeros:.3g} nonzeros in G; formulate ~{self.seconds:.3g} s "
-                f"CPU and ~{_fmt_bytes(self.memory)}; the ipm backend's arrays ~{_fmt_bytes(self.ipm_bytes)}; "
+                f"CPU and ~{_fmt_bytes(self.memory)}; the ipm backend's arrays ~{_fmt_bytes(self.ipm_bytes)}"
+                f"{f' (+ {_fmt_bytes(self.ipm_qr_bytes)} in its QR end game)' if self.ipm_qr_bytes else ''}; "
                 f"a generic Schur complement {self.schur_flops:.2g} flops per iteration (a dense G "
                 f"{_fmt_bytes(self.dense_G_bytes)})")
 
@@ -124,9 +132,11 @@ def estimate_size(problem, *, nesting: bool = False) -> SizeEstimate:
     memory = _MEM_BASE + _MEM_PER_NNZ * nonzeros
     full = 3 * n * n + m * n + 1                # vec(M) (both triangles), vec(L), vec(N), eps
     ipm_bytes = 8.0 * (3.0 * unknowns ** 2 + full ** 2 + 32.0 * stacked)   # + ~30 stacked vectors
+    svec = sum(k * (k + 1) // 2 for k in sizes)
+    qr_bytes = 8.0 * 3 * svec * unknowns if float(unknowns) ** 2 * svec <= IPM_QR_MAX_WORK else 0.0
     return SizeEstimate(n=n, m=m, vertices=V, rows=r, unknowns=unknowns, stacked_entries=stacked,
                         largest_block=max(sizes), nonzeros=nonzeros, memory=memory, seconds=seconds,
-                        ipm_bytes=ipm_bytes, dense_G_bytes=8.0 * unknowns * stacked)
+                        ipm_bytes=ipm_bytes, dense_G_bytes=8.0 * unknowns * stacked, ipm_qr_bytes=qr_bytes)
 
 
 def _physical_memory() -> float:
@@ -193,9 +203,10 @@ def check_size(problem, *, nesting: bool = False, max_memory=None, max_seconds=N
         over.append(f"formulation ~{est.seconds:.3g} s CPU > max_seconds = {sec_limit:g} s")
     if est.memory > mem_limit:
         over.append(f"formulation memory ~{_fmt_bytes(est.memory)} > max_memory = {_fmt_bytes(mem_limit)}")
-    if est.ipm_bytes > mem_limit:
+    if est.ipm_bytes + est.ipm_qr_bytes > mem_limit:
+        qr = f" and its QR end game {_fmt_bytes(est.ipm_qr_bytes)}" if est.ipm_qr_bytes else ""
         over.append(f"the ipm backend's Schur complement and factors ({est.unknowns}^2 x 3 x 8 bytes) and "
-                    f"fill table = {_fmt_bytes(est.ipm_bytes)} > max_memory = {_fmt_bytes(mem_limit)}")
+                    f"fill table = {_fmt_bytes(est.ipm_bytes)}{qr} > max_memory = {_fmt_bytes(mem_limit)}")
     if over:
         raise ProblemTooLarge(
             f"problem too large to formulate within the limits: {'; '.join(over)}. Estimate: {est}. "

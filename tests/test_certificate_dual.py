@@ -277,7 +277,8 @@ def test_compare_computes_only_the_anchors_its_solves_need(pendulum):
 def test_ipm_repaired_dual_is_a_valid_bound_on_the_pendulum(pendulum):
     """ipm at the pendulum's x0 (repaired gap 4.0e-5 before its second solve, measured):
     optimal, its repaired dual exactly feasible to DUAL_ROUNDING (recomputed here), and the
-    bound -<h, Z> below cvxopt's certified eps~ (weak duality; rounding slack 1e-12)."""
+    bound -<h, Z> above cvxopt's certified eps~ by no more than weak duality allows for that
+    point's own (tolerated) violation."""
     form = sdmpc.formulate(pendulum.problem)
     x = pendulum.x0
     sol = sdmpc.backends.get("ipm").setup(form).solve(x)
@@ -292,13 +293,23 @@ def test_ipm_repaired_dual_is_a_valid_bound_on_the_pendulum(pendulum):
     ref = sdmpc.backends.get("cvxopt").setup(form).solve(x)
     assert ref.status == "optimal"
     eps_ref = float(form.c @ ref.y)
-    assert bound <= eps_ref * (1 + 1e-12)
+    # weak duality: bound - eps_ref = -<S_ref, Z>, at most what S_ref = h + G y_ref has below 0
+    # (cvxopt's point is certified within the primal tolerance, not exactly PSD: measured
+    # lambda_min -1.1e-11, so the bound may exceed eps_ref by that part, 2.2e-10 relative)
+    S_ref = form.slack(ref.y, h)
+    slack = 0.0
+    for b in form.blocks:
+        Sb = S_ref[b.span].reshape((b.size, b.size), order="F")
+        Zb = Z[b.span].reshape((b.size, b.size), order="F")
+        slack += max(0.0, -np.linalg.eigvalsh(0.5 * (Sb + Sb.T))[0]) * float(np.trace(Zb))
+    assert bound - eps_ref <= slack + 1e-12 * abs(eps_ref), (bound, eps_ref, slack)
+    assert bound <= eps_ref * (1 + TOL_GAP)            # so cvxopt's point is not refuted by it
     assert abs(float(form.c @ sol.y) - bound) <= TOL_GAP * abs(bound)
 
 
 def test_an_exact_dual_above_eps_refutes_a_point_within_the_primal_tolerance():
     """spring-mass-k3.09 at x0 (optimal dual |Z| ~ 1e8 beside eps~ ~ 1e6): ipm's point passes both
-    primal measures, yet its repaired dual, exact, bounds the optimum 27 % above its eps~. Weak
+    primal measures, yet its repaired dual, exact, bounds the optimum above its eps~. Weak
     duality makes that excess -<S(y), Z>: S(y) is not PSD where Z is large, so the point is not
     'feasible'. The bound stays below cvxopt's certified optimum there (3130097.19, gap 8.0e-10,
     benchmarks/README.md 2026-12-18), as a valid bound must."""
@@ -308,7 +319,9 @@ def test_an_exact_dual_above_eps_refutes_a_point_within_the_primal_tolerance():
     sol = sdmpc.backends.get("ipm").setup(form, prove_infeasibility=False).solve(x)
     cert = sol.certificate
     assert cert.primal_within_tolerance and cert.dual_exact
-    assert cert.bound_excess > 0.1 and not cert.feasible
+    # the excess was 27 % with the kernel of 2026-12-15, 1.1 % with the QR end game (its point is
+    # nearer the optimum); any excess above TOL_GAP refutes the point
+    assert cert.bound_excess > TOL_GAP and not cert.feasible
     assert any(f.startswith("dual bound above eps~") for f in cert.failures())
     h = form.rhs(form.theta(x)[0])
     Zr = cert.repaired_Z
@@ -318,6 +331,9 @@ def test_an_exact_dual_above_eps_refutes_a_point_within_the_primal_tolerance():
         lam = np.linalg.eigvalsh(0.5 * (B + B.transpose(0, 2, 1)))
         assert np.all(lam[:, 0] >= -DUAL_ROUNDING * np.abs(lam).max(axis=1))
     cy = float(form.c @ sol.y)
-    assert float(S @ Zr) == pytest.approx(-cert.bound_excess * cy, rel=1e-6)
+    # bound - eps~ = -<S(y), Z> + (G^T Z - c)^T y exactly: the identity holds up to the repaired
+    # dual's residual (rounding level, times a y of norm ~1e6 here), not to a fixed relative digit
+    r = form.dual_map(Zr) - form.c
+    assert abs(float(S @ Zr) + cert.bound_excess * cy) <= float(np.abs(r) @ np.abs(sol.y)) + 1e-9 * abs(cy)
     s2 = float(np.dot(x, x))
     assert s2 * cy * (1 + cert.bound_excess) <= 3130097.19 * (1 + 1e-6)

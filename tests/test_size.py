@@ -114,3 +114,15 @@ def test_ipm_memory_estimate_matches_its_arrays():
         data = prepare(sdmpc.formulate(p), {})
         actual = data.ws.nbytes + data.L0.nbytes
         assert 0.9 <= estimate_size(p).ipm_bytes / actual <= 1.2, (estimate_size(p).ipm_bytes, actual)
+
+
+def test_ipm_qr_end_game_memory_is_counted():
+    """The QR end game's 3 x svec x unknowns doubles count where the ipm may run it (random n = 20:
+    ~450 MB, measured), not above its work limit; the guard's copy of the limit is the ipm's."""
+    from sdmpc.backends.ipm.data import QR_MAX_WORK
+    from sdmpc.size import IPM_QR_MAX_WORK
+
+    assert IPM_QR_MAX_WORK == QR_MAX_WORK
+    est = estimate_size(_random_problem(20, 2))
+    assert 300e6 <= est.ipm_qr_bytes <= 600e6, est.ipm_qr_bytes
+    assert estimate_size(_random_problem(30, 2)).ipm_qr_bytes == 0.0
