@@ -1,6 +1,17 @@
 import pytest
+from threadpoolctl import threadpool_limits
 
 import sdmpc
+
+
+@pytest.fixture(scope="session", autouse=True)
+def single_threaded_blas():
+    """numpy's BLAS on one thread for the whole suite: a threaded BLAS sums in another order,
+    and on the ill-conditioned suite cases (spring-mass-k3.09, dual ~1e9) that rounding moves
+    the ipm to another point (the refutation tests' points, measured), so a pin would hold on
+    one machine and not on another. The ipm kernel is single-threaded during a solve anyway."""
+    with threadpool_limits(limits=1):
+        yield
 
 
 @pytest.fixture(scope="session")
