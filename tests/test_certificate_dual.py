@@ -316,7 +316,12 @@ def test_an_exact_dual_above_eps_refutes_a_point_within_the_primal_tolerance():
     case = next(c for c in sdmpc.examples.suite() if c.name == "spring-mass-k3.09")
     form = sdmpc.formulate(case.problem)
     x = case.states["x0"]
-    sol = sdmpc.backends.get("ipm").setup(form, prove_infeasibility=False).solve(x)
+    solver = sdmpc.backends.get("ipm").setup(form, prove_infeasibility=False)
+    # the point measured here comes from the cold start at the anchor of the dense Hessian; the
+    # structured one (the ipm's default) differs by 1e-14 and, on this ill-conditioned problem,
+    # leads the ipm to another point (primal violation 9e-9, scaled one above tolerance)
+    form.schur_hessian = None
+    sol = solver.solve(x)
     cert = sol.certificate
     assert cert.primal_within_tolerance and cert.dual_exact
     # the excess was 27 % with the kernel of 2026-12-15, 1.1 % with the QR end game (its point is

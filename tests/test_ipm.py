@@ -547,3 +547,32 @@ def test_qr_end_game_policy_by_size(cstr_form):
     p, _ = random_unstable_problem(8)
     medium = prepare(sdmpc.formulate(p), {})
     assert QR_FIRST_WORK < medium.qr_work < QR_ALWAYS_WORK <= QR_MAX_WORK and medium.ipar[3] == 0
+
+
+def test_structured_hessian_equals_the_anchors_dense_hessian():
+    """The Hessian the ipm offers the dual anchors (its structured Schur complement) is the dense
+    G^T (W x W) G of dual_repair at a random positive definite W, on the CSTR and a random n = 4
+    with state bounds (full and relaxed forms); the anchors computed with it are strictly dual
+    feasible."""
+    from sdmpc.backends.ipm.data import prepare
+    from sdmpc.backends.ipm.hessian import StructuredHessian
+    from sdmpc.formulation.dual_repair import _block_columns, _dense_hessian, anchor_set
+
+    rng = np.random.default_rng(3)
+    problems = [sdmpc.examples.cstr().problem,
+                sdmpc.examples.random_system(4, 2, 3, seed=2, unstable=True, state_bound=1.0).problem]
+    for p in problems:
+        full = sdmpc.formulate(p)
+        for form in (full, full.relaxed):
+            W = []
+            for k, idx, pos in form.size_groups():
+                A = rng.standard_normal((len(idx), k, k))
+                W.append((k, idx, A @ A.transpose(0, 2, 1) + k * np.eye(k)))
+            H = StructuredHessian(prepare(form, {}))(W)
+            ref = _dense_hessian(form, _block_columns(form), W)
+            assert np.max(np.abs(H - ref)) <= 1e-12 * np.max(np.abs(ref))
+        sdmpc.backends.get("ipm").setup(full)
+        assert full.schur_hessian is not None and full.relaxed.schur_hessian is not None
+        anchor = anchor_set(full).lazy(None).first()
+        assert anchor is not None and np.all(anchor.lam_min > 0)
+        assert np.max(np.abs(full.dual_map(anchor.Z) - full.c)) <= 1e-9

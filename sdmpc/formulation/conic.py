@@ -81,6 +81,10 @@ class ConicForm:
     _GT: object = field(default=None, repr=False)
     #: the certificate's dual anchor (sdmpc.formulation.dual_repair), computed on first use
     _dual_anchor: object = field(default=None, repr=False)
+    #: ``f(W) -> G^T (W x W) G`` for per-block symmetric W (dual_repair's per-size-group blocks),
+    #: offered by a backend that forms it faster than the anchors' dense products (the ipm's
+    #: structured Schur complement); None: the dense products
+    schur_hessian: object = field(default=None, repr=False)
 
     def __post_init__(self):
         # blocks grouped by size, so that certificates run one batched eigvalsh per size

@@ -178,7 +178,16 @@ def _block_columns(form):
 
 
 def _hessian(form, cols, W):
-    """G^T (W x W) G, i.e. [<F_i, W F_j W>], from the per-group block columns."""
+    """G^T (W x W) G, i.e. [<F_i, W F_j W>]: by the form's ``schur_hessian`` when a backend
+    offered one (the ipm's structured Schur complement, ~100x fewer flops at n = 12), else from
+    the per-group block columns."""
+    if form.schur_hessian is not None:
+        return form.schur_hessian(W)
+    return _dense_hessian(form, cols, W)
+
+
+def _dense_hessian(form, cols, W):
+    """G^T (W x W) G from the per-group block columns (dense products, BLAS)."""
     H = np.zeros((form.n_vars, form.n_vars))
     for (A, F), (k, idx, Wb) in zip(cols, W):
         # W F_i W for all unknowns of a block in two BLAS products: F_i W stacked, then, as

@@ -59,6 +59,7 @@ from ..contract import RawResult
 from ..jit import announce_first_use, first_use_note
 from . import kernel
 from .data import DEFAULTS, FLOAT_OPTIONS, QR_MAX_WORK, KernelData, prepare
+from .hessian import StructuredHessian
 from .profile import profile_iteration
 
 __all__ = ["IpmBackend", "DEFAULTS", "profile_iteration", "load_kernel", "RETRY_TOL_DUAL"]
@@ -149,6 +150,11 @@ class IpmBackend(Solver):
         self.compile_time = load_kernel(self._data)
         if first_use:
             self._compile_note = first_use_note(self.name, kernel.hsd, self.compile_time)
+        # the certificate's dual anchors take their Newton Hessians from the structured Schur
+        # complement (sdmpc.backends.ipm.hessian) instead of dense products
+        for form_, data in ((self.form, self._data), (self.form.relaxed, self._data_relaxed)):
+            if form_ is not None and data is not None and data.schur == "structured" and form_.schur_hessian is None:
+                form_.schur_hessian = StructuredHessian(data)
         threads = self._data.opts["threads"]
         if threads is not None and (self._data.uses_blas or (self._data_relaxed is not None
                                                              and self._data_relaxed.uses_blas)):
