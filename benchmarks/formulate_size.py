@@ -6,7 +6,7 @@ resident memory above the interpreter's (``ru_maxrss``), and the form's sizes; t
 estimate is printed beside each measurement, and the model's coefficients are refitted by least
 squares (nonzeros of G: per vertex ``a n^3 + b m n^2 + c n^2 + d m n``; CPU time:
 ``alpha nnz + beta colours nnz``; memory: ``c0 + c1 nnz``), to compare with the constants in
-``sdmpc/size.py``. Children run with ``max_memory = max_seconds = inf`` and an
+``sdmpc/size.py``. Children run with ``max_memory = max_seconds = max_solve_seconds = inf`` and an
 address-space limit of 20 GB.
 
 Usage: ``python benchmarks/formulate_size.py [--quick]`` (quick: n <= 20).
@@ -39,7 +39,7 @@ def child(n, vertices, rows, m):
         p = p.without_constraints()
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     c0, t0 = time.process_time(), time.perf_counter()
-    form = sdmpc.formulate(p, max_memory=float("inf"), max_seconds=float("inf"))
+    form = sdmpc.formulate(p, max_memory=float("inf"), max_seconds=float("inf"), max_solve_seconds=float("inf"))
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     est = sdmpc.formulation.estimate_size(p)

@@ -25,7 +25,12 @@ Limits (a problem is refused when an estimate exceeds one):
   variable ``SDMPC_MAX_MEMORY``, e.g. ``"24G"``, else :data:`DEFAULT_MEMORY_FRACTION` of the
   machine's physical memory), compared with formulate's peak and with the ipm's arrays;
 * time: ``max_seconds`` of estimated formulation CPU time (keyword, else
-  ``SDMPC_MAX_FORMULATE_SECONDS``, else :data:`DEFAULT_MAX_SECONDS`).
+  ``SDMPC_MAX_FORMULATE_SECONDS``, else :data:`DEFAULT_MAX_SECONDS`);
+* the first answer: ``max_solve_seconds`` of the default ipm's estimated set-up plus one cold
+  solve (keyword, else ``SDMPC_MAX_SOLVE_SECONDS``, else :data:`DEFAULT_MAX_SOLVE_SECONDS`): both
+  grow as unknowns^3 (the Cholesky factors of G^T G and of the Schur complement, ~40 iterations
+  a cold solve), fitted to the ipm's set-up at n = 20-50 and its per-iteration time at n = 12
+  (benchmarks/README.md), so a problem whose first step would take an hour is refused at once.
 
 ``float("inf")`` (or ``"inf"`` in the environment) switches a limit off.
 """
@@ -35,7 +40,7 @@ import os
 from dataclasses import dataclass
 
 __all__ = ["SizeEstimate", "ProblemTooLarge", "estimate_size", "check_size", "DEFAULT_MAX_SECONDS",
-           "DEFAULT_MEMORY_FRACTION", "MEMORY_ENV", "SECONDS_ENV"]
+           "DEFAULT_MAX_SOLVE_SECONDS", "DEFAULT_MEMORY_FRACTION", "MEMORY_ENV", "SECONDS_ENV", "SOLVE_SECONDS_ENV"]
 
 #: default limit of formulate's estimated CPU time, seconds
 DEFAULT_MAX_SECONDS = 60.0
@@ -44,6 +49,16 @@ DEFAULT_MAX_SECONDS = 60.0
 DEFAULT_MEMORY_FRACTION = 0.25
 MEMORY_ENV = "SDMPC_MAX_MEMORY"
 SECONDS_ENV = "SDMPC_MAX_FORMULATE_SECONDS"
+#: default limit of the ipm's estimated set-up plus one cold solve, seconds (random n = 30: ~2 min
+#: estimated, allowed; n = 40: ~12 min and n = 50: ~47 min, refused)
+DEFAULT_MAX_SOLVE_SECONDS = 600.0
+SOLVE_SECONDS_ENV = "SDMPC_MAX_SOLVE_SECONDS"
+#: the ipm's set-up ~ _IPM_SETUP_PER_U3 unknowns^3 s (n = 50, 6376 unknowns: 64.6 s measured; n = 30:
+#: 3.55 s, model 3.1 s; n = 40: 11.7 s, model 17 s) and one iteration ~ _IPM_ITER_PER_U3
+#: unknowns^3 s (n = 12: 15.4 ms per iteration of whole solves), _IPM_COLD_ITERATIONS a cold solve
+_IPM_SETUP_PER_U3 = 2.5e-10
+_IPM_ITER_PER_U3 = 2.6e-10
+_IPM_COLD_ITERATIONS = 40
 
 # fitted to benchmarks/formulate_size.py (2026-12-15, 2-core machine; see benchmarks/README.md)
 # (nonzeros within 1 %; CPU time within -50..+30 %, above 200 unknowns -8..+21 %; memory within
@@ -85,6 +100,8 @@ class SizeEstimate:
     dense_G_bytes: float        # unknowns x stacked entries x 8 (schur="dense")
     ipm_qr_bytes: float = 0.0   # the ipm's QR end game, allocated per solve: 8 x 3 x svec x unknowns
                                 # where it may run (unknowns^2 svec <= IPM_QR_MAX_WORK), else 0
+    ipm_setup_seconds: float = 0.0     # the ipm's estimated set-up (CPU, one core)
+    ipm_solve_seconds: float = 0.0     # ... and one cold solve
 
     @property
     def schur_flops(self) -> float:
@@ -96,7 +113,8 @@ class SizeEstimate:
                 f"{self.unknowns} unknowns, {self.stacked_entries} stacked block entries (largest block "
                 f"{self.largest_block}), ~{self.nonzeros:.3g} nonzeros in G; formulate ~{self.seconds:.3g} s "
                 f"CPU and ~{_fmt_bytes(self.memory)}; the ipm backend's arrays ~{_fmt_bytes(self.ipm_bytes)}"
-                f"{f' (+ {_fmt_bytes(self.ipm_qr_bytes)} in its QR end game)' if self.ipm_qr_bytes else ''}; "
+                f"{f' (+ {_fmt_bytes(self.ipm_qr_bytes)} in its QR end game)' if self.ipm_qr_bytes else ''}, its set-up "
+                f"~{self.ipm_setup_seconds:.3g} s and a cold solve ~{self.ipm_solve_seconds:.3g} s; "
                 f"a generic Schur complement {self.schur_flops:.2g} flops per iteration (a dense G "
                 f"{_fmt_bytes(self.dense_G_bytes)})")
 
@@ -136,7 +154,9 @@ def estimate_size(problem, *, nesting: bool = False) -> SizeEstimate:
     qr_bytes = 8.0 * 3 * svec * unknowns if float(unknowns) ** 2 * svec <= IPM_QR_MAX_WORK else 0.0
     return SizeEstimate(n=n, m=m, vertices=V, rows=r, unknowns=unknowns, stacked_entries=stacked,
                         largest_block=max(sizes), nonzeros=nonzeros, memory=memory, seconds=seconds,
-                        ipm_bytes=ipm_bytes, dense_G_bytes=8.0 * unknowns * stacked, ipm_qr_bytes=qr_bytes)
+                        ipm_bytes=ipm_bytes, dense_G_bytes=8.0 * unknowns * stacked, ipm_qr_bytes=qr_bytes,
+                        ipm_setup_seconds=_IPM_SETUP_PER_U3 * float(unknowns) ** 3,
+                        ipm_solve_seconds=_IPM_COLD_ITERATIONS * _IPM_ITER_PER_U3 * float(unknowns) ** 3)
 
 
 def _physical_memory() -> float:
@@ -188,16 +208,20 @@ def _parse_seconds(text: str, name: str) -> float:
     return v
 
 
-def check_size(problem, *, nesting: bool = False, max_memory=None, max_seconds=None) -> SizeEstimate:
+def check_size(problem, *, nesting: bool = False, max_memory=None, max_seconds=None,
+               max_solve_seconds=None) -> SizeEstimate:
     """Estimate the cost of formulating ``problem``; raise :class:`ProblemTooLarge` above a limit.
 
-    ``max_memory`` (bytes) and ``max_seconds`` (formulation CPU time) override the limits of the
-    module docstring; ``float("inf")`` switches one off. Returns the estimate.
+    ``max_memory`` (bytes), ``max_seconds`` (formulation CPU time) and ``max_solve_seconds`` (the
+    ipm's set-up plus one cold solve) override the limits of the module docstring;
+    ``float("inf")`` switches one off. Returns the estimate.
     """
     est = estimate_size(problem, nesting=nesting)
     mem_limit = _limit(max_memory, MEMORY_ENV, DEFAULT_MEMORY_FRACTION * _physical_memory(), "max_memory",
                        _parse_bytes)
     sec_limit = _limit(max_seconds, SECONDS_ENV, DEFAULT_MAX_SECONDS, "max_seconds", _parse_seconds)
+    solve_limit = _limit(max_solve_seconds, SOLVE_SECONDS_ENV, DEFAULT_MAX_SOLVE_SECONDS, "max_solve_seconds",
+                         _parse_seconds)
     over = []
     if est.seconds > sec_limit:
         over.append(f"formulation ~{est.seconds:.3g} s CPU > max_seconds = {sec_limit:g} s")
@@ -207,9 +231,12 @@ def check_size(problem, *, nesting: bool = False, max_memory=None, max_seconds=N
         qr = f" and its QR end game {_fmt_bytes(est.ipm_qr_bytes)}" if est.ipm_qr_bytes else ""
         over.append(f"the ipm backend's Schur complement and factors ({est.unknowns}^2 x 3 x 8 bytes) and "
                     f"fill table = {_fmt_bytes(est.ipm_bytes)}{qr} > max_memory = {_fmt_bytes(mem_limit)}")
+    first = est.ipm_setup_seconds + est.ipm_solve_seconds
+    if first > solve_limit:
+        over.append(f"the ipm's set-up and first cold solve ~{first:.3g} s > max_solve_seconds = {solve_limit:g} s")
     if over:
         raise ProblemTooLarge(
             f"problem too large to formulate within the limits: {'; '.join(over)}. Estimate: {est}. "
-            f"Pass max_memory= / max_seconds= to sdmpc.formulate (float('inf') for no limit) or set "
-            f"{MEMORY_ENV} / {SECONDS_ENV} to go ahead.", est)
+            f"Pass max_memory= / max_seconds= / max_solve_seconds= to sdmpc.formulate (float('inf') for no "
+            f"limit) or set {MEMORY_ENV} / {SECONDS_ENV} / {SOLVE_SECONDS_ENV} to go ahead.", est)
     return est

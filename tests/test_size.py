@@ -126,3 +126,34 @@ def test_ipm_qr_end_game_memory_is_counted():
     est = estimate_size(_random_problem(20, 2))
     assert 300e6 <= est.ipm_qr_bytes <= 600e6, est.ipm_qr_bytes
     assert estimate_size(_random_problem(30, 2)).ipm_qr_bytes == 0.0
+
+
+def test_first_answer_guard_refuses_n50_at_once_and_keeps_n30():
+    """The ipm's set-up plus one cold solve (~unknowns^3; n = 50: 64.6 s of set-up measured and a
+    cold solve that had not finished after 58 min) is refused in well under a second with the
+    estimate; n = 20 and 30 pass the default limit; max_solve_seconds and the environment
+    override it, and a bad value is named."""
+    import time
+
+    from sdmpc.size import DEFAULT_MAX_SOLVE_SECONDS, SOLVE_SECONDS_ENV
+
+    p50 = _random_problem(50, 2)
+    t0 = time.perf_counter()
+    with pytest.raises(ProblemTooLarge, match=r"the ipm's set-up and first cold solve ~.* s > max_solve_seconds = 600 s"):
+        sdmpc.formulate(p50, max_memory=float("inf"))
+    assert time.perf_counter() - t0 < 1.0
+    est = estimate_size(p50)
+    assert 30 <= est.ipm_setup_seconds <= 200 and est.ipm_solve_seconds > DEFAULT_MAX_SOLVE_SECONDS
+    for n in (20, 30):
+        e = check_size(_random_problem(n, 2), max_memory=float("inf"))
+        assert e.ipm_setup_seconds + e.ipm_solve_seconds <= DEFAULT_MAX_SOLVE_SECONDS
+    assert check_size(p50, max_memory=float("inf"), max_seconds=float("inf"),
+                      max_solve_seconds=float("inf")).unknowns == est.unknowns
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv(SOLVE_SECONDS_ENV, "inf")
+        check_size(p50, max_memory=float("inf"))
+        mp.setenv(SOLVE_SECONDS_ENV, "soon")
+        with pytest.raises(ValueError, match=SOLVE_SECONDS_ENV):
+            check_size(p50, max_memory=float("inf"))
+    with pytest.raises(ValueError, match="max_solve_seconds must be a positive number"):
+        check_size(p50, max_solve_seconds=-1)

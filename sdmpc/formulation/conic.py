@@ -357,7 +357,7 @@ def terms_jacobian(blocks, terms, var_slices: dict, n: int, n_vars: int) -> sp.c
 
 
 def formulate(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta: bool = True,
-              nesting: bool = False, max_memory=None, max_seconds=None) -> ConicForm:
+              nesting: bool = False, max_memory=None, max_seconds=None, max_solve_seconds=None) -> ConicForm:
     """Build the conic form of Theorem 1 for ``problem`` (symbolic assembly, done once).
 
     Parameters
@@ -370,18 +370,20 @@ def formulate(problem: Problem, *, margin: float = DEFAULT_MARGIN, scale_delta: 
         feasible set and the optimal eps are unchanged up to the margin's meaning).
     nesting : bool
         Add the block ``M_prev - M >= margin I`` of Algorithm 1 (M_prev enters the rhs).
-    max_memory, max_seconds : float, optional
-        Limits of the size guard (:mod:`sdmpc.formulation.size`), checked before anything is
-        built: a problem whose estimated memory (bytes) or formulation CPU time (seconds)
-        exceeds them raises :class:`~sdmpc.formulation.size.ProblemTooLarge` naming the
-        estimate. Defaults: the environment (``SDMPC_MAX_MEMORY``, ``SDMPC_MAX_FORMULATE_SECONDS``),
-        else a quarter of the physical memory and 60 s; ``float("inf")`` for no limit.
+    max_memory, max_seconds, max_solve_seconds : float, optional
+        Limits of the size guard (:mod:`sdmpc.size`), checked before anything is built: a
+        problem whose estimated memory (bytes), formulation CPU time (seconds) or the default
+        ipm's set-up plus one cold solve (seconds) exceeds them raises
+        :class:`~sdmpc.size.ProblemTooLarge` naming the estimate. Defaults: the environment
+        (``SDMPC_MAX_MEMORY``, ``SDMPC_MAX_FORMULATE_SECONDS``, ``SDMPC_MAX_SOLVE_SECONDS``), else a
+        quarter of the physical memory, 60 s and 600 s; ``float("inf")`` for no limit.
     """
     if not isinstance(problem, Problem):
         raise ValueError(f"problem must be an sdmpc.Problem, got {type(problem).__name__}")
     if not (np.isfinite(margin) and margin >= 0):
         raise ValueError(f"margin must be a finite number >= 0, got {margin!r}")
-    check_size(problem, nesting=nesting, max_memory=max_memory, max_seconds=max_seconds)
+    check_size(problem, nesting=nesting, max_memory=max_memory, max_seconds=max_seconds,
+               max_solve_seconds=max_solve_seconds)
     form = _extract(problem, margin, scale_delta, nesting)
     if problem.n_constraints:
         form.relaxed = _without_rows_13b(form)
