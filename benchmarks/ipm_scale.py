@@ -104,13 +104,15 @@ def scale_table(ns, cvxpy_up_to, dense_up_to, cvxopt_up_to):
         t0 = time.perf_counter()
         form = sdmpc.formulate(p)
         t_form = time.perf_counter() - t0
-        # the certificate's dual anchors (cached on the form) timed apart from the ipm's own setup
+        solver = sdmpc.backends.get("ipm").setup(form)
+        # the certificate's dual anchors (cached on the form), every one of both forms, timed apart
+        # from the ipm's own setup and after it, as in use: the ipm offers the anchors its
+        # structured Schur complement for their Newton Hessians (ConicForm.schur_hessian)
         t0 = time.perf_counter()
         for f in (form, form.relaxed):
             if f is not None:
                 dual_anchors(f)
         t_anchor = time.perf_counter() - t0
-        solver = sdmpc.backends.get("ipm").setup(form)
         st = ipm_steps(p, X, form)
         de = ipm_steps(p, X, form, schur="dense") if n <= dense_up_to else None
         cv = cvxpy_steps(p, X) if n <= cvxpy_up_to else None
