@@ -149,9 +149,21 @@ def lin_solve(blk, Gs, GTs, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kap
 
 
 @njit(**JIT)
+def dual_error(blk, GTs, c, RiT, r1, dtau, Zh, tN, e1, Wf):
+    """||r1 - (G^T (R^-T Zhat R^-1) - c dtau)||_inf: the dual equation's error of a direction."""
+    scale_blocks(blk, RiT, Zh, tN, Wf)
+    spmv(GTs, tN, e1)
+    enorm = 0.0
+    for i in range(e1.size):
+        enorm = max(enorm, abs(r1[i] - (e1[i] - c[i] * dtau)))
+    return enorm
+
+
+@njit(**JIT)
 def refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r3, dtau, dkap,
            D, Dr, tN, tmpn, u, dy, Sh, Zh, zN, e1, dyc, Shc, Zhc, Wf, steps):
-    """Iterative refinement of a direction of :func:`lin_solve` (returns dtau, dkappa).
+    """Iterative refinement of a direction of :func:`lin_solve`; returns dtau, dkappa and the
+    direction's dual-equation error (:func:`dual_error`, measured on its last residual).
 
     lin_solve makes the primal, complementarity and tau-kappa equations exact by construction;
     the dual equation G^T dZ - c dtau = r1 and the gap row hold only as well as the Schur
@@ -166,19 +178,21 @@ def refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kap
     for it in range(steps + 1):
         scale_blocks(blk, RiT, Zh, tN, Wf)
         spmv(GTs, tN, e1)
-        enorm = 0.0
+        edual = 0.0
         for i in range(n):
             e1[i] = r1[i] - (e1[i] - c[i] * dtau)
-            enorm = max(enorm, abs(e1[i]))
+            edual = max(edual, abs(e1[i]))
         e3 = r3 - (dkap + np.dot(c, dy) + np.dot(hh, Zh))
-        enorm = max(enorm, abs(e3))
+        enorm = max(edual, abs(e3))
         if it > 0 and not enorm < prev:          # the last correction made it worse: undo it
             for i in range(n):
                 dy[i] -= dyc[i]
             for j in range(Sh.size):
                 Sh[j] -= Shc[j]
                 Zh[j] -= Zhc[j]
-            return dtau - dt, dkap - dk
+            dtau -= dt
+            # the restored direction is the earlier one up to the rounding of the undo: measured again
+            return dtau, dkap - dk, dual_error(blk, GTs, c, RiT, r1, dtau, Zh, tN, e1, Wf)
         if it == steps or enorm == 0.0 or (it > 0 and enorm > 0.5 * prev):
             break
         prev = enorm
@@ -191,7 +205,7 @@ def refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kap
             Zh[j] += Zhc[j]
         dtau += dt
         dkap += dk
-    return dtau, dkap
+    return dtau, dkap, edual
 
 
 @njit(**JIT)
@@ -298,17 +312,6 @@ def qr_usable(R):
         if not (R[j, j] != 0.0 and np.isfinite(R[j, j])):
             return False
     return True
-
-
-@njit(**JIT)
-def dual_error(blk, GTs, c, RiT, r1, dtau, Zh, tN, e1, Wf):
-    """||r1 - (G^T (R^-T Zhat R^-1) - c dtau)||_inf: the dual equation's error of a direction."""
-    scale_blocks(blk, RiT, Zh, tN, Wf)
-    spmv(GTs, tN, e1)
-    enorm = 0.0
-    for i in range(e1.size):
-        enorm = max(enorm, abs(r1[i] - (e1[i] - c[i] * dtau)))
-    return enorm
 
 
 @njit(**JIT)
@@ -689,10 +692,9 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
         else:
             dtau, dkap = lin_solve(blk, Gs, GTs, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1,
                                    r2h, r3, rc, rt, D, Dr, tN, tmpn, u, dy, Sh, Zh, Wf)
-            dtau, dkap = refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1,
-                                r3, dtau, dkap, D, Dr, tN, tmpn, u, dy, Sh, Zh, zN, e1, dyc, Shc, Zhc, Wf,
-                                REFINE_STEPS)
-            e_dual = dual_error(blk, GTs, c, RiT, r1, dtau, Zh, tN, e1, Wf)
+            dtau, dkap, e_dual = refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa,
+                                        r1, r3, dtau, dkap, D, Dr, tN, tmpn, u, dy, Sh, Zh, zN, e1, dyc, Shc, Zhc,
+                                        Wf, REFINE_STEPS)
             if qr_allowed and e_dual > max(dres_abs, qr_trigger * tau * cscale):
                 # the refined direction would raise the dual residual above its own level:
                 # redo it (and the rest of the solve) through the QR of the scaled operator
@@ -720,9 +722,9 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
                 dtau2, dkap2 = lin_solve(blk, Gs, GTs, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa,
                                          r1, r2h, r3, rc, -tau * kappa + sigma * mu, D, Dr, tN, tmpn, u, dy2,
                                          Sh2, Zh2, Wf)
-                dtau2, dkap2 = refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa,
-                                      r1, r3, dtau2, dkap2, D, Dr, tN, tmpn, u, dy2, Sh2, Zh2, zN, e1, dyc, Shc,
-                                      Zhc, Wf, REFINE_STEPS)
+                dtau2, dkap2, _ = refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa,
+                                         r1, r3, dtau2, dkap2, D, Dr, tN, tmpn, u, dy2, Sh2, Zh2, zN, e1, dyc, Shc,
+                                         Zhc, Wf, REFINE_STEPS)
             a2 = min(1.0, step * step_length(blk, Sh2, Zh2, inv_sqrt, dtau2, dkap2, tau, kappa,
                                              1.0 / step, Wf, wv, cnt))
             if a2 > alpha:
