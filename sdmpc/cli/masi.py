@@ -2,12 +2,12 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 
 from ..backends import DEFAULT_BACKEND, default_members
 from .inputs import EXIT_OK, EXIT_PROBLEM, _add_source, _backend_names, _load, _vector
+from .output import _write_text
 
 
 def _cmd_masi(args) -> int:
@@ -27,13 +27,13 @@ def _cmd_masi(args) -> int:
     for v in res.history:
         print(f"    delta_max = {v.parameter:.6g}: {v.describe()}")
     if args.json:
-        Path(args.json).write_text(json.dumps({
+        _write_text(args.json, json.dumps({
             "example": ex.name, "x0": None if x0 is None else np.asarray(x0).tolist(),
             "value": res.value, "upper": res.upper, "upper_verdict": res.upper_verdict,
             "infeasible": res.infeasible, "bounded": None if res.bounded is None else
             {"from": res.bounded[0], "radius": res.bounded[1]},
             "history": [{"delta_max": v.parameter, "verdict": v.verdict, "radius": v.radius}
-                        for v in res.history]}, indent=2) + "\n")
+                        for v in res.history]}, indent=2) + "\n", "--json")
     return EXIT_OK if res.value is not None else EXIT_PROBLEM
 
 

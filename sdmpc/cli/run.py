@@ -53,7 +53,7 @@ def _run_inputs(args, ex) -> dict:
 
 def _run_and_report(args, ex, ctrl, run: dict) -> int:
     from .. import plot
-    from ..analysis.closed_loop import GUARANTEED, evaluate
+    from ..analysis.closed_loop import evaluate
     from ..sim import simulate
 
     x0 = run["x0"]
