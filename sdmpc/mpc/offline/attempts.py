@@ -1,7 +1,7 @@
 """How Algorithm 1 solves one entry: a fixed sequence of attempts, tried until one is certified.
 
 The backend name of :meth:`OfflineMPC.build` (a single backend or a chain such as the default
-``"ipm+cvxopt"``) becomes a list of **attempts**, one per member, except that the ``ipm`` member
+``"ipm+sdpa+cvxopt"``) becomes a list of **attempts**, one per member, except that the ``ipm`` member
 expands into :data:`IPM_ATTEMPTS` (the same solver with other options). Each entry tries them in
 order and keeps the first "optimal" (certified optimal) or "infeasible" (proved) answer; when
 none is, the first certified-feasible one (the build then warns: Theorem 2 needs feasibility
