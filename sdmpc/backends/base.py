@@ -188,6 +188,36 @@ class Solver:
             raise ValueError(f"h must have shape ({self.form.stack_size},), got {h.shape}")
         return self._run(self._data, h)
 
+    def _second_dual(self, data, raw: RawResult) -> np.ndarray | None:
+        """A second dual point of ``raw``, the last solve on ``data`` (stacked blocks of its form), offered
+        when the first did not certify, or None (the default: no second point). The ipm's dual
+        restoration, which costs a Schur complement, runs only where it is needed."""
+        return None
+
+    def _solution(self, data, raw: RawResult, h: np.ndarray, s: float, x: np.ndarray) -> LMISolution:
+        """The status rule on ``raw`` (a solve of ``data``: the full or the relaxed form); where it
+        does not certify, again with the backend's :meth:`_second_dual`, whose verdict is kept."""
+        form = self.form
+        relaxed = data is not self._data
+        if relaxed:
+            raw.Z = None if raw.Z is None else form.pad_from_relaxed(raw.Z)
+            if raw.info.get("local_dual") is not None:
+                raw.info["local_dual"] = form.pad_from_relaxed(raw.info["local_dual"])
+            raw.info["relaxed"] = True
+        sol = make_solution(form, raw, h, s, x, self.name, prove_infeasibility=self.prove_infeasibility)
+        if sol.status in ("optimal", "infeasible") or raw.y is None:
+            return sol
+        Z2 = self._second_dual(data, raw)
+        if Z2 is None:
+            return sol
+        raw.Z = form.pad_from_relaxed(Z2) if relaxed else Z2
+        again = make_solution(form, raw, h, s, x, self.name, prove_infeasibility=self.prove_infeasibility)
+        again.certificate_time += sol.certificate_time
+        again.notes.append(f"certified with the backend's second dual point (the first: {sol.reason})"
+                           if again.status == "optimal" else
+                           "the backend's second dual point did not certify either")
+        return again
+
     def solve(self, x, *, M_prev=None) -> LMISolution:
         """Solve Theorem 1 at state ``x`` (and, for a nesting form, below ``M_prev``)."""
         t0 = time.perf_counter()
@@ -203,19 +233,13 @@ class Solver:
         if self._data_relaxed is not None and w >= self.relax_rows_above:
             raw = self._run(self._data_relaxed, h[form.relaxed_index])
             if raw.outcome == "infeasible" or raw.y is not None:
-                Z = None if raw.Z is None else form.pad_from_relaxed(raw.Z)
-                raw.Z = Z
-                if raw.info.get("local_dual") is not None:
-                    raw.info["local_dual"] = form.pad_from_relaxed(raw.info["local_dual"])
-                raw.info["relaxed"] = True
-                cand = make_solution(form, raw, h, s, x, self.name,
-                                     prove_infeasibility=self.prove_infeasibility)
+                cand = self._solution(self._data_relaxed, raw, h, s, x)
                 cert_time = cand.certificate_time
                 if cand.status in ("optimal", "infeasible"):
                     sol = cand
         if sol is None:
             raw = self._run(self._data, h)
-            sol = make_solution(form, raw, h, s, x, self.name, prove_infeasibility=self.prove_infeasibility)
+            sol = self._solution(self._data, raw, h, s, x)
             cert_time += sol.certificate_time
         sol.setup_time = self.setup_time
         sol.wall_time = time.perf_counter() - t0

@@ -29,9 +29,10 @@ method:
   factorisation of the scaled operator** A (LAPACK, :func:`.kernel.qr_solve`) instead of the
   Cholesky factor of H = A^T A, whose condition is A's squared (by problem size: in every solve
   of small and large problems, in the second solve of medium ones; ``data.QR_*_WORK``);
-* the returned dual gets a **dual restoration**: Z <- Z - V G(w) V with H w the dual residual in
-  the metric of that iterate's NT scaling, kept while Z stays positive definite and the
-  residual falls (:func:`.kernel.restore_dual`);
+* where the returned dual does not certify, it gets a **dual restoration** and a second
+  certificate: Z <- Z - V G(w) V with H w the dual residual in the metric of that iterate's NT
+  scaling, kept while Z stays positive definite and the residual falls
+  (:func:`.kernel.restore_dual`, :func:`restore_dual`);
 * a cold solve starts the dual at the certificate's dual anchor (strictly dual feasible,
   computed once per form, at the first cold solve), so that the dual residual starts at rounding level; the
   returned dual is the method's own, and the certificate's dual repair makes it exactly
@@ -57,7 +58,7 @@ from ...formulation.dual_repair import anchor_set
 from ..base import Solver
 from ..contract import RawResult
 from ..jit import announce_first_use, first_use_note
-from . import kernel
+from . import kernel, layout
 from .data import DEFAULTS, FLOAT_OPTIONS, QR_MAX_WORK, KernelData, prepare
 from .hessian import StructuredHessian
 from .profile import profile_iteration
@@ -101,7 +102,7 @@ def kernel_args(data: KernelData, hi, y0, Z0, mode, ipar=None, hist=None):
     """The argument tuple of :func:`.kernel.hsd` for ``data`` (also used by the profiling hook)."""
     ipar = data.ipar if ipar is None else ipar
     if hist is None:
-        hist = np.full((int(ipar[0]) + 1, 15), np.nan)
+        hist = np.full((int(ipar[0]) + 1, 18), np.nan)
     return (data.blk, data.nu, data.Gs, data.GTs, data.dense, data.struct, data.c, hi, data.L0, data.d0,
             y0, Z0, mode, data.fpar, ipar, hist, data.ws, data.seg)
 
@@ -231,6 +232,19 @@ class IpmBackend(Solver):
         sol.notes.append(f"a second solve with {what} did not certify either")
         return sol
 
+    def _second_dual(self, data, raw):
+        """The dual restoration of ``raw``'s best iterate, still in ``data``'s workspace (no solve
+        on ``data`` ran since: Solver._solution asks right after the first certificate)."""
+        taub = raw.info.get("restore_tau")
+        if taub is None:
+            return None
+        raw.info["restore_tau"] = None
+        restored = restore_dual(data, taub)
+        if restored is None:
+            return None
+        raw.info["dres"] = restored[1]
+        return restored[0]
+
     def _run(self, data, h):
         # With warm starts, the first solve of the relaxed form (no rows (13b), used once the
         # state is small) starts from the full form's last solution: the same unknowns, and the
@@ -273,6 +287,25 @@ class IpmBackend(Solver):
         return raw
 
 
+def restore_dual(data: KernelData, taub: float):
+    """The kernel's dual restoration (:func:`.kernel.restore_dual`) of the best iterate that the
+    last solve on ``data`` left in its workspace: (Z / tau, the relative dual residual), or None
+    when no correction was kept (Z unchanged). Run only for a solve whose first dual did not
+    certify (``Solver._second_dual``): on warm CSTR steps it costs about a third of an
+    iteration and is never needed."""
+    w = layout.views(data.ws, data.seg, data.segs)
+    c = data.c
+    act = np.empty(c.size, dtype=np.int64)
+    Zb = w["Zb"]
+    before = Zb.copy()
+    rn = kernel.restore_dual(int(data.ipar[2]), data.blk, data.dense, data.struct, data.Gs, data.GTs, c,
+                             w["Rib"], w["RiT"], data.ws, data.seg, act, w["H"], w["Lm"], w["dm"], w["Wf"], Zb,
+                             taub, w["GtZ"], w["u"], w["tN"], w["Sh"], w["dZ"], w["Sh2"], kernel.RESTORE_STEPS)
+    if np.array_equal(Zb, before):
+        return None
+    return Zb / taub, rn / taub / max(1.0, float(np.max(np.abs(c))))
+
+
 def solve_hsd(data: KernelData, h, warm, cold_dual=None, max_iter=None) -> RawResult:
     """Run the compiled embedding and turn its output into a RawResult; ``max_iter``: this
     solve's iteration cap, if below the option's."""
@@ -294,6 +327,7 @@ def solve_hsd(data: KernelData, h, warm, cold_dual=None, max_iter=None) -> RawRe
                   f"compl={p[4]:.2e} tau={p[5]:.2e} kappa={p[6]:.2e}"
                   + (f"  a_aff={p[7]:.3f} sigma={p[8]:.2e} alpha={p[9]:.3f} rot={p[10]:.0f} "
                      f"eigmin={p[11]:.0f} halv={p[12]:.0f} e1={p[13]:.1e}{' qr' if p[14] else ''}"
+                     + (f" e1_unrefined={p[15]:.1e} corrections={p[17]:.0f}" if np.isfinite(p[15]) else "")
                      if np.isfinite(p[9]) else ""))
     if code == kernel.NOTINTERIOR:
         return RawResult(None, None, "failed", status, 0, info=info)
@@ -305,6 +339,7 @@ def solve_hsd(data: KernelData, h, warm, cold_dual=None, max_iter=None) -> RawRe
         return RawResult(y=None, Z=None, outcome="failed", solver_status=status, iterations=it, info=info)
     outcome = "solved" if code == kernel.OPTIMAL else "inaccurate"
     Z = Zb / taub
+    info["restore_tau"] = taub          # the workspace holds this solve's best iterate (restore_dual)
     if has_warm:
         info["warm_point"] = (yw.copy(), Zw.copy())
     return RawResult(y=yb / taub, Z=Z, outcome=outcome, solver_status=status, iterations=it, info=info)

@@ -24,6 +24,8 @@ STATUS = ("max iterations", "optimal", "primal infeasible", "dual infeasible", "
 SCHUR_STRUCTURED, SCHUR_DENSE = 0, 1
 #: iterative refinement steps per corrector direction, and dual restoration steps at the end
 REFINE_STEPS, RESTORE_STEPS = 3, 3
+#: refine a corrector only where its first error exceeds this fraction of sigma x residual (refine)
+REFINE_GATE = 0.1
 FORCE_QR = False             # debugging: the QR end game from the first iteration (if allowed)
 
 
@@ -161,7 +163,7 @@ def dual_error(blk, GTs, c, RiT, r1, dtau, Zh, tN, e1, Wf):
 
 @njit(**JIT)
 def refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, r1, r3, dtau, dkap,
-           D, Dr, tN, tmpn, u, dy, Sh, Zh, zN, e1, dyc, Shc, Zhc, Wf, steps):
+           D, Dr, tN, tmpn, u, dy, Sh, Zh, zN, e1, dyc, Shc, Zhc, Wf, steps, st, skip_dual, skip_gap):
     """Iterative refinement of a direction of :func:`lin_solve`; returns dtau, dkappa and the
     direction's dual-equation error (:func:`dual_error`, measured on its last residual).
 
@@ -171,7 +173,14 @@ def refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kap
     the dual residual grows by. The residuals of those two equations, measured on the
     dZ = R^-T Zhat R^-1 the step applies, are solved for again (the other right-hand sides
     zero: zN must be zero) and the correction added, up to ``steps`` times while the residual
-    halves; a correction that does not reduce it is taken back."""
+    halves; a correction that does not reduce it is taken back.
+
+    No correction is made when the first residual is already below ``skip_dual`` (dual
+    equation) and ``skip_gap`` (gap row): hsd passes REFINE_GATE times sigma times the current
+    residuals, i.e. a tenth of what a full step leaves of them, so the error a step adds is
+    negligible next to the residual it reaches (far from the optimum the error is ~1e-10 of
+    the residual; near it the gate lets the corrections run). st = (first dual error, first
+    gap error, corrections made), for the iteration history."""
     n = dy.size
     prev = np.inf
     dt, dk = 0.0, 0.0
@@ -184,6 +193,10 @@ def refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kap
             edual = max(edual, abs(e1[i]))
         e3 = r3 - (dkap + np.dot(c, dy) + np.dot(hh, Zh))
         enorm = max(edual, abs(e3))
+        if it == 0:
+            st[0] = edual
+            st[1] = abs(e3)
+            st[2] = 0.0
         if it > 0 and not enorm < prev:          # the last correction made it worse: undo it
             for i in range(n):
                 dy[i] -= dyc[i]
@@ -195,6 +208,8 @@ def refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kap
             return dtau, dkap - dk, dual_error(blk, GTs, c, RiT, r1, dtau, Zh, tN, e1, Wf)
         if it == steps or enorm == 0.0 or (it > 0 and enorm > 0.5 * prev):
             break
+        if it == 0 and edual <= skip_dual and abs(e3) <= skip_gap:
+            break
         prev = enorm
         dt, dk = lin_solve(blk, Gs, GTs, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa, e1, zN, e3,
                            zN, 0.0, D, Dr, tN, tmpn, u, dyc, Shc, Zhc, Wf)
@@ -205,6 +220,7 @@ def refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kap
             Zh[j] += Zhc[j]
         dtau += dt
         dkap += dk
+        st[2] += 1.0
     return dtau, dkap, edual
 
 
@@ -492,8 +508,9 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
     primal, dual from a strictly dual-feasible Z0.
     Returns (status, iterations, y, Z, tau, kappa, <h, Z>, the best iterate y_b, Z_b, tau_b
     with its pres, dres, relgap, and the warm point for the next solve: has_warm, y_w, Z_w).
-    hist[it] records pcost, pres, dres, relgap, compl, tau, kappa, a_aff, sigma, alpha and the
-    counts of Jacobi rotations, exact eigenvalue bounds and step halvings. ws, seg: the
+    hist[it] records pcost, pres, dres, relgap, compl, tau, kappa, a_aff, sigma, alpha, the
+    counts of Jacobi rotations, exact eigenvalue bounds and step halvings, the corrector's dual
+    error, whether the QR end game ran, and the refinement's st (:func:`refine`). ws, seg: the
     workspace and its layout (:mod:`.layout`); the arrays returned are views into it.
     ipar = (max_iter, stall, schur mode: SCHUR_STRUCTURED or SCHUR_DENSE).
     """
@@ -532,6 +549,7 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
     use_qr = qr_allowed and FORCE_QR
     den_q = 1.0
     cnt = np.zeros(3, dtype=np.int64)
+    rst = np.zeros(3)
     hiso = np.empty(nb)
     identity_multiples(blk, hi, hiso)
     for j in range(N):
@@ -694,7 +712,11 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
                                    r2h, r3, rc, rt, D, Dr, tN, tmpn, u, dy, Sh, Zh, Wf)
             dtau, dkap, e_dual = refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa,
                                         r1, r3, dtau, dkap, D, Dr, tN, tmpn, u, dy, Sh, Zh, zN, e1, dyc, Shc, Zhc,
-                                        Wf, REFINE_STEPS)
+                                        Wf, REFINE_STEPS, rst, REFINE_GATE * sigma * dres_abs,
+                                        REFINE_GATE * sigma * abs(rg))
+            hist[it, 15] = rst[0]
+            hist[it, 16] = rst[1]
+            hist[it, 17] = rst[2]
             if qr_allowed and e_dual > max(dres_abs, qr_trigger * tau * cscale):
                 # the refined direction would raise the dual residual above its own level:
                 # redo it (and the rest of the solve) through the QR of the scaled operator
@@ -724,7 +746,8 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
                                          Sh2, Zh2, Wf)
                 dtau2, dkap2, _ = refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa,
                                          r1, r3, dtau2, dkap2, D, Dr, tN, tmpn, u, dy2, Sh2, Zh2, zN, e1, dyc, Shc,
-                                         Zhc, Wf, REFINE_STEPS)
+                                         Zhc, Wf, REFINE_STEPS, rst, REFINE_GATE * sigma * dres_abs,
+                                         REFINE_GATE * sigma * abs(rg))
             a2 = min(1.0, step * step_length(blk, Sh2, Zh2, inv_sqrt, dtau2, dkap2, tau, kappa,
                                              1.0 / step, Wf, wv, cnt))
             if a2 > alpha:
@@ -761,8 +784,4 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
         hist[it, 12] = cnt[2]
         cnt[:] = 0
         it += 1
-    if status != PINF and status != DINF and dres_b > 0.0:
-        rn = restore_dual(schur_mode, blk, dense, struct, Gs, GTs, c, Rib, RiT, ws, seg, act, H, Lm, dm, Wf,
-                          Zb, taub, GtZ, u, tN, Sh, dZ, Sh2, RESTORE_STEPS)
-        dres_b = rn / taub / cscale
     return (status, it, y, Z, tau, kappa, hz, yb, Zb, taub, pres_b, dres_b, relgap_b, has_warm, yw, Zw)

@@ -111,7 +111,7 @@ def profile_iteration(solver, x, *, iteration: int = 3, repeats: int = 10, warm=
         kernel.refine(blk, data.Gs, data.GTs, c, w["Ri"], w["RiT"], w["Lm"], w["dm"], w["hh"], w["cmg"], w["v"],
                       den, w["inv_lsum"], tau, kappa, w["r1"], 0.0, dtau, dkap, w["D"], w["Dr"], w["tN"], w["tmpn"],
                       w["u"], w["dy"], w["Sh"], w["Zh"], w["zN"], w["e1"], w["dyc"], w["Shc"], w["Zhc"], Wf,
-                      kernel.REFINE_STEPS)
+                      kernel.REFINE_STEPS, np.zeros(3), 0.0, 0.0)
 
     sec["refinement of the corrector (residual and up to 3 solves)"] = _best(refine, repeats)
     for k, v in zip(("dy", "Sh", "Zh"), saved):
