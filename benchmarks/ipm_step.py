@@ -158,6 +158,8 @@ def profile_kernel(form, states, j=6, reps=300):
           f"includes a few us of Python call per section; shares of that sum):")
     for name, t in pr["sections"].items():
         print(f"    {name:55s} {t * 1e6:6.1f} us  {100 * t / tot:5.1f} %")
+    print(f"  the refinement corrected the corrector in {pr['refined_iterations']} of {pr['iterations_to_optimal']} "
+          f"iterations ({pr['corrections']} corrections; the others paid only its first residual)")
     print(f"  per step: kernel + ipm wrapper {best['solve'] * 1e6:.0f} us, certificate {best['cert'] * 1e6:.0f} us, "
           f"rest of Backend.solve {best['rest'] * 1e6:.0f} us")
     print(f"  estimated step: {(pr['start'] + its * pr['per_iteration'] + best['rest'] + best['cert']) * 1e3:.2f} ms")

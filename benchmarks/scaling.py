@@ -29,7 +29,7 @@ log(time) vs log(size), over the measured points from n = 4); the figure
 without one other busy process, with the default and with single-threaded BLAS / numba.
 
 Usage: ``python benchmarks/scaling.py [--budget 80] [--ipm-budget 200] [--methods ipm,clarabel,...]
-[--contention]``.
+[--sweeps n,vertices] [--contention]``.
 """
 from __future__ import annotations
 
@@ -248,8 +248,9 @@ def default_methods():
     return ipm + others + [CVXPY]
 
 
-def run_sweeps(methods, budget, ipm_budget):
+def run_sweeps(methods, budget, ipm_budget, wanted=("n", "vertices")):
     sweeps = {"n": [(n, 2) for n in STATES_N], "vertices": [(N_FOR_VERTICES, v) for v in VERTICES]}
+    sweeps = {k: v for k, v in sweeps.items() if k in wanted}
     results, cache = {}, {}
     over = {m: [] for m in methods}       # points where a method ran over its budget
     for sweep, points in sweeps.items():
@@ -349,7 +350,8 @@ def report(sweeps, results, methods, plot_path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
+    fig, axes = plt.subplots(1, len(sweeps), figsize=(6 * len(sweeps), 4.6), squeeze=False)
+    axes = axes[0]
     colors = dict(zip(methods, plt.rcParams["axes.prop_cycle"].by_key()["color"] * 2))
     for ax, (sweep, points) in zip(axes, sweeps.items()):
         for m in methods:
@@ -425,6 +427,7 @@ def main(argv=None):
     ap.add_argument("--methods", default=None, help="comma-separated: sdmpc backends (ipm[dense], ...) and "
                                                     f"{CVXPY}; default: all available")
     ap.add_argument("--plot", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "scaling.png"))
+    ap.add_argument("--sweeps", default="n,vertices", help="which sweeps: n (2 vertices), vertices (n = 8), or both")
     ap.add_argument("--contention", action="store_true", help="only the contention measurement")
     ap.add_argument("--step-child", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -439,7 +442,10 @@ def main(argv=None):
     methods = args.methods.split(",") if args.methods else default_methods()
     ipm_budget = args.ipm_budget or 2.5 * args.budget
     print(f"methods: {methods}; budget {args.budget:g} s per cell, {ipm_budget:g} s per ipm cell")
-    sweeps, results = run_sweeps(methods, args.budget, ipm_budget)
+    wanted = [w.strip() for w in args.sweeps.split(",") if w.strip()]
+    if not wanted or any(w not in ("n", "vertices") for w in wanted):
+        ap.error(f"--sweeps must list n and/or vertices, got {args.sweeps!r}")
+    sweeps, results = run_sweeps(methods, args.budget, ipm_budget, wanted)
     print(f"load {os.getloadavg()[0]:.1f} at the end")
     report(sweeps, results, methods, args.plot)
 

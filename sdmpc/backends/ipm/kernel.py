@@ -726,7 +726,11 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
                     den_q = qr_prepare(blk, Qq, Rq, c, hh, kappa, tau, ph, qh, a1, dy1, qn)
                     dtau, dkap = qr_solve(blk, Gs, Qq, Rq, ph, qh, a1, dy1, den_q, Ri, hh, c, inv_lsum, tau,
                                           kappa, r1, r2h, r3, rc, rt, D, Dr, tN, td, a0, qn, dy, Sh, Zh, Wf)
-                    e_dual = dual_error(blk, GTs, c, RiT, r1, dtau, Zh, tN, e1, Wf)
+                # (also where the QR is not usable: qr_form used tN as scratch)
+                e_dual = dual_error(blk, GTs, c, RiT, r1, dtau, Zh, tN, e1, Wf)
+        # the corrector's last dual-equation residual (refine, dual_error) left R^-T Zhat R^-1 in tN:
+        # the step's dZ, unless another direction is taken below
+        dz_in_tn = True
         hist[it, 13] = e_dual
         hist[it, 14] = 1.0 if use_qr else 0.0
         alpha = min(1.0, step * step_length(blk, Sh, Zh, inv_sqrt, dtau, dkap, tau, kappa,
@@ -750,6 +754,8 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
                                          REFINE_GATE * sigma * abs(rg))
             a2 = min(1.0, step * step_length(blk, Sh2, Zh2, inv_sqrt, dtau2, dkap2, tau, kappa,
                                              1.0 / step, Wf, wv, cnt))
+            # tN now holds the second direction's dZ when it was refined (not through the QR)
+            dz_in_tn = a2 > alpha and not use_qr
             if a2 > alpha:
                 alpha, dtau, dkap = a2, dtau2, dkap2
                 dy[:] = dy2
@@ -770,9 +776,13 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
         spmv(Gs, dy, rp)
         for j in range(N):
             S[j] += alpha * (rp[j] + hi[j] * dtau + r2[j])
-        scale_blocks(blk, RiT, Zh, dZ, Wf)        # dZ = R^-T Zhat R^-1
-        for j in range(N):
-            Z[j] += alpha * dZ[j]
+        if dz_in_tn:
+            for j in range(N):
+                Z[j] += alpha * tN[j]
+        else:
+            scale_blocks(blk, RiT, Zh, dZ, Wf)    # dZ = R^-T Zhat R^-1
+            for j in range(N):
+                Z[j] += alpha * dZ[j]
         for i in range(n):
             y[i] += alpha * dy[i]
         tau += alpha * dtau

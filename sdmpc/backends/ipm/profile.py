@@ -31,7 +31,9 @@ def profile_iteration(solver, x, *, iteration: int = 3, repeats: int = 10, warm=
     (seconds before the first iteration), ``per_iteration`` (from whole solves stopped after
     1 and ``iteration`` + 1 iterations), ``sections`` ({name: seconds} on iteration
     ``iteration``), ``schur``, ``n_vars``, ``largest_block`` and ``iterations_to_optimal``
-    (a full solve from the same start).
+    (a full solve from the same start), and of that solve ``refined_iterations`` (those whose
+    corrector got refinement corrections; the others pay only its first residual) and
+    ``corrections`` (their total).
     """
     from . import kernel, layout
     from . import kernel_args, warm_mode
@@ -53,7 +55,9 @@ def profile_iteration(solver, x, *, iteration: int = 3, repeats: int = 10, warm=
         args = kernel_args(data, hi, y0, Z0, mode, ipar=ipar)
         return lambda: kernel.hsd(*args)
 
-    full = run(int(data.opts["max_iter"]))()
+    args_full = kernel_args(data, hi, y0, Z0, mode)
+    full = kernel.hsd(*args_full)
+    corrections = args_full[15][:full[1], 17]          # the refinement's corrections per iteration
     t1 = _best(run(1), repeats)
     tj = _best(run(iteration + 1), repeats)
     per_it = (tj - t1) / iteration
@@ -113,7 +117,7 @@ def profile_iteration(solver, x, *, iteration: int = 3, repeats: int = 10, warm=
                       w["u"], w["dy"], w["Sh"], w["Zh"], w["zN"], w["e1"], w["dyc"], w["Shc"], w["Zhc"], Wf,
                       kernel.REFINE_STEPS, np.zeros(3), 0.0, 0.0)
 
-    sec["refinement of the corrector (residual and up to 3 solves)"] = _best(refine, repeats)
+    sec["refinement of the corrector, where it runs (residual and up to 3 solves)"] = _best(refine, repeats)
     for k, v in zip(("dy", "Sh", "Zh"), saved):
         w[k][:] = v
     step = data.opts["step"]
@@ -135,4 +139,6 @@ def profile_iteration(solver, x, *, iteration: int = 3, repeats: int = 10, warm=
     sec["step update (G dy, dZ = R^-T Zhat R^-1)"] = _best(update, repeats)
     return {"schur": data.schur, "n_vars": n, "largest_block": int(blk[:, 0].max()),
             "iterations_to_optimal": int(full[1]), "status": kernel.STATUS[full[0]],
+            "refined_iterations": int(np.sum(corrections > 0)),
+            "corrections": int(np.nansum(corrections)),
             "start": t1 - per_it, "per_iteration": per_it, "sections": sec, "iteration": iteration}
