@@ -24,8 +24,9 @@ STATUS = ("max iterations", "optimal", "primal infeasible", "dual infeasible", "
 SCHUR_STRUCTURED, SCHUR_DENSE = 0, 1
 #: iterative refinement steps per corrector direction, and dual restoration steps at the end
 REFINE_STEPS, RESTORE_STEPS = 3, 3
-#: refine a corrector only where its first error exceeds this fraction of sigma x residual (refine)
-REFINE_GATE = 0.1
+#: refine a corrector only where its first error exceeds this fraction of sigma x residual
+#: (refine); larger fractions lost certified warm steps on ill-conditioned problems
+REFINE_GATE = 0.001
 FORCE_QR = False             # debugging: the QR end game from the first iteration (if allowed)
 
 
@@ -177,9 +178,9 @@ def refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kap
 
     No correction is made when the first residual is already below ``skip_dual`` (dual
     equation) and ``skip_gap`` (gap row): hsd passes REFINE_GATE times sigma times the current
-    residuals, i.e. a tenth of what a full step leaves of them, so the error a step adds is
-    negligible next to the residual it reaches (far from the optimum the error is ~1e-10 of
-    the residual; near it the gate lets the corrections run). st = (first dual error, first
+    residuals, i.e. a small fraction of what a full step leaves of them, so the error a step
+    adds is negligible next to the residual it reaches (far from the optimum the error is
+    ~1e-10 of the residual; near it the gate lets the corrections run). st = (first dual error, first
     gap error, corrections made), for the iteration history."""
     n = dy.size
     prev = np.inf
