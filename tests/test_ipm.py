@@ -533,6 +533,8 @@ def test_profiling_hook(cstr_form, cstr):
     assert pr["iterations_to_optimal"] > pr["iteration"]      # the profiled iterate is a real one
     assert pr["schur"] == "structured" and pr["n_vars"] == cstr_form.n_vars
     assert pr["per_iteration"] > 0 and all(t > 0 for t in pr["sections"].values())
+    assert 0 <= pr["refined_iterations"] <= pr["iterations_to_optimal"]
+    assert pr["refined_iterations"] <= pr["corrections"] <= 6 * pr["iterations_to_optimal"]
     with pytest.raises(ValueError, match="ipm backend"):
         profile_iteration(sdmpc.backends.get("clarabel").setup(cstr_form), cstr.x0)
 
@@ -576,3 +578,44 @@ def test_structured_hessian_equals_the_anchors_dense_hessian():
         anchor = anchor_set(full).lazy(None).first()
         assert anchor is not None and np.all(anchor.lam_min > 0)
         assert np.max(np.abs(full.dual_map(anchor.Z) - full.c)) <= 1e-9
+
+
+def test_dual_restoration_runs_only_where_the_first_dual_does_not_certify(cstr_form, cstr, monkeypatch):
+    """The kernel's dual restoration costs a Schur complement: Solver._solution asks for it
+    (``_second_dual``) only after a first certificate that is not optimal, and keeps the
+    verdict of the second certificate."""
+    from sdmpc.backends.ipm import IpmBackend
+
+    asked = []
+    real = IpmBackend._second_dual
+
+    def spy(self, data, raw):
+        asked.append(raw.solver_status)
+        return real(self, data, raw)
+
+    monkeypatch.setattr(IpmBackend, "_second_dual", spy)
+    solver = sdmpc.backends.get("ipm").setup(cstr_form)
+    assert solver.solve(cstr.x0).status == "optimal" and asked == []
+    sol = solver.solve(cstr.x0, max_iter=4)          # stopped early: not certified optimal
+    assert sol.status != "optimal" and asked == ["max iterations"]
+
+
+def test_dual_restoration_lowers_the_residual_inside_the_cone():
+    """Where the restoration changes the dual (a suite state whose solve ends with a dual
+    residual of ~1e-7), G^T Z - c falls by orders of magnitude and every block of Z stays
+    positive definite."""
+    from sdmpc.backends.ipm import restore_dual
+    from sdmpc.examples.suite import suite
+
+    case = next(c for c in suite() if c.name == "random-n3-m2-v4-stable-s4")
+    form = sdmpc.formulate(case.problem)
+    solver = sdmpc.backends.get("ipm").setup(form, prove_infeasibility=False)
+    raw = solver.solve_conic(form.rhs(form.theta(case.states["edge-in"])[0]))
+    before = np.max(np.abs(form.dual_map(raw.Z) - form.c))
+    out = restore_dual(solver._data, raw.info["restore_tau"])
+    assert out is not None, "the restoration kept no correction (the kernel's end point changed?)"
+    Z, dres = out
+    after = np.max(np.abs(form.dual_map(Z) - form.c))
+    assert after < 1e-3 * before
+    assert dres < 1e-3 * before / max(1.0, np.max(np.abs(form.c)))     # the reported one fell too
+    assert all(np.linalg.eigvalsh(Z[b.span].reshape(b.size, b.size)).min() > 0 for b in form.blocks)
