@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dual_repair import DUAL_ROUNDING, anchor_set, repair_dual
+from .dual_repair import DUAL_ROUNDING, anchor_set, eigvalsh, layout, repair_dual
 
 __all__ = [
     "TOL_VIOLATION", "TOL_SCALED_VIOLATION", "TOL_GAP", "DUAL_ROUNDING", "FARKAS_RADIUS",
@@ -168,19 +168,18 @@ def _primal_violations(form, S):
     Per block size the primal blocks S_b and their Jacobi-scaled versions are stacked into one
     array and passed to a single ``eigvalsh`` call (3 LAPACK batches for the CSTR).
     Returns (primal violation per block, lambda_min per block, worst scaled violation), block
-    arrays in the order of ``form.blocks``.
+    arrays in the order of the form's size groups (``layout(form).order``).
     """
-    nb = len(form.blocks)
-    viol = np.empty(nb)
-    lam_min = np.empty(nb)
+    lay = layout(form)
+    X = (0.5 * (S + S[lay.T]))[lay.P]          # every block symmetrised, gathered by size
+    viol = np.empty(lay.nb)
+    lam_min = np.empty(lay.nb)
     scaled = 0.0
-    for k, idx, pos in form.size_groups():
-        c = len(idx)
-        Sm = S[pos].reshape(c, k, k)
-        Sm = 0.5 * (Sm + Sm.transpose(0, 2, 1))
-        lam = np.linalg.eigvalsh(np.concatenate([Sm, _jacobi_scaled(Sm)]))
-        viol[idx] = _relative_violation(lam[:c])
-        lam_min[idx] = lam[:c, 0]
+    for k, c, sl, bsl in lay.groups:
+        Sm = X[sl].reshape(c, k, k)
+        lam = eigvalsh(np.concatenate([Sm, _jacobi_scaled(Sm)]))
+        viol[bsl] = _relative_violation(lam[:c])
+        lam_min[bsl] = lam[:c, 0]
         scaled = max(scaled, float(np.max(-lam[c:, 0])))
     return viol, lam_min, max(0.0, scaled)
 
@@ -198,11 +197,12 @@ def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None, *,
     if not np.all(np.isfinite(y)):
         return Certificate(np.inf, "non-finite solution", {}, -np.inf, None, None, None, np.inf)
     S = form.slack(y, h)
-    viol_arr, lam_min, scaled = _primal_violations(form, S)
-    blocks = form.blocks
-    viol = dict(zip([b.name for b in blocks], viol_arr.tolist()))
-    strict = [lam + form.margin for lam, b in zip(lam_min.tolist(), blocks)
-              if b.kind in ("13c", "13d", "nest")]
+    viol_g, lam_min, scaled = _primal_violations(form, S)
+    lay = layout(form)
+    viol_arr = np.empty(lay.nb)
+    viol_arr[lay.order] = viol_g
+    viol = dict(zip(lay.names, viol_arr.tolist()))
+    strict = lam_min[lay.strict_g] + form.margin
     M = form.unpack(y)[0]
     try:
         np.linalg.cholesky(M)
@@ -212,7 +212,7 @@ def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None, *,
     worst = max(viol, key=viol.get)
     cert = Certificate(
         max_violation=float(viol[worst]), worst_block=worst, block_violations=viol,
-        strict_slack=min(strict) if strict else np.inf, gap=None, dual_residual=None,
+        strict_slack=float(strict.min()) if strict.size else np.inf, gap=None, dual_residual=None,
         dual_violation=None, scaled_violation=scaled,
     )
     if Z is None:

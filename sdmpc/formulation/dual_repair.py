@@ -126,6 +126,10 @@ class DualAnchor:
     newton_iterations: int
     cols: list               # per size group: (active unknowns, G's column blocks), for the face
     linv: list = None        # per size group: inverses of the Cholesky factors of Z1's blocks
+    #: lam_min in the order of the form's size groups (:class:`_Layout`), built on first use
+    lam_min_g: np.ndarray = None
+    #: per size group: linv stacked twice, (2 count, k, k): both bases' shares in one product
+    linv2: list = None
 
 
 @dataclass
@@ -145,6 +149,101 @@ class DualRepair:
     def exact(self) -> bool:
         """G^T Z = c and Z >= 0 within :data:`DUAL_ROUNDING`."""
         return self.residual <= DUAL_ROUNDING and self.violation <= DUAL_ROUNDING
+
+
+class _Layout:
+    """Per form, what the repair's and the certificate's hot paths index with, built once
+    (cached on the form by :func:`layout`): the stack positions of all size groups in one
+    gather (``P``: blocks in group order, each block's entries row by row of the C-order
+    reshape that :func:`_blocks` uses), and the transpose permutation ``T`` of the stack, so that
+    ``0.5 * (Z + Z[T])`` is every block symmetrised at once — the same sums, entry by entry, as
+    ``_stack(form, _blocks(form, Z))``. ``groups``: per size group (k, count, slice of the
+    gathered entries, slice of the blocks in group order); ``order``: the block indices in group
+    order (arrays "in group order" are ``per_block[order]``)."""
+
+    def __init__(self, form):
+        self.key = form.size_groups()
+        T = np.arange(form.stack_size)
+        P, groups, order = [], [], []
+        off = boff = 0
+        for k, idx, pos in self.key:
+            c = len(idx)
+            Pm = pos.reshape(c, k, k)
+            T[Pm.reshape(c, k * k)] = Pm.transpose(0, 2, 1).reshape(c, k * k)
+            P.append(pos.ravel())
+            groups.append((k, c, slice(off, off + c * k * k), slice(boff, boff + c)))
+            order.append(idx)
+            off += c * k * k
+            boff += c
+        self.T = T
+        self.P = np.concatenate(P) if P else np.zeros(0, dtype=int)
+        self.groups = groups
+        self.order = np.concatenate(order) if order else np.zeros(0, dtype=int)
+        self.nb = boff
+        self.names = [b.name for b in form.blocks]
+        strict = np.array([b.kind in ("13c", "13d", "nest") for b in form.blocks], dtype=bool)
+        self.strict_g = strict[self.order] if boff else strict
+        self.c_max = max(1.0, float(np.max(np.abs(form.c)))) if form.c.size else 1.0
+
+
+def layout(form) -> _Layout:
+    """The form's :class:`_Layout` (built on first use, kept on the form while its size groups
+    are the same object)."""
+    lay = form.__dict__.get("_certificate_layout")
+    if lay is None or lay.key is not form.size_groups():
+        lay = _Layout(form)
+        form.__dict__["_certificate_layout"] = lay
+    return lay
+
+
+def _min_max_eig(lay, vecs):
+    """(lambda_min, lambda_max) of every block of each stacked vector of ``vecs`` (each already
+    symmetrised: ``0.5 * (Z + Z[T])``), arrays (len(vecs), blocks) in group order: one
+    ``eigvalsh`` per size group for all the vectors."""
+    m = len(vecs)
+    X = np.stack(vecs)[:, lay.P] if m > 1 else vecs[0][lay.P][None]
+    lo, hi = np.empty((m, lay.nb)), np.empty((m, lay.nb))
+    for k, c, sl, bsl in lay.groups:
+        lam = eigvalsh(X[:, sl].reshape(m * c, k, k))
+        lo[:, bsl] = lam[:, 0].reshape(m, c)
+        hi[:, bsl] = lam[:, -1].reshape(m, c)
+    return lo, hi
+
+
+try:        # numpy's own gufunc behind np.linalg.eigvalsh (LAPACK syevd, lower triangle)
+    from numpy.linalg._umath_linalg import eigvalsh_lo as _EIGVALSH_LO
+except ImportError:                                       # pragma: no cover
+    _EIGVALSH_LO = None
+
+
+def eigvalsh(a):
+    """``np.linalg.eigvalsh(a)`` for a float64 stack of symmetric matrices, the same LAPACK call
+    without the wrapper's type checks and error-state context (~3 us per call, 15 calls per
+    certificate); a non-finite result (LAPACK did not converge) is redone by
+    ``np.linalg.eigvalsh``, which raises as it always did."""
+    if _EIGVALSH_LO is None:                              # pragma: no cover
+        return np.linalg.eigvalsh(a)
+    lam = _EIGVALSH_LO(a, signature="d->d")
+    if not np.isfinite(lam[..., 0]).all():
+        return np.linalg.eigvalsh(a)
+    return lam
+
+
+def _rel_min(lo, hi):
+    """lambda_min / max(tiny, max |lambda|) per block (as :func:`_relative_min_eig`)."""
+    return lo / np.maximum(np.maximum(np.abs(lo), np.abs(hi)), 1e-300)
+
+
+def _cho_solve(chol, b):
+    """``scipy.linalg.cho_solve(chol, b, check_finite=False)``: the same LAPACK potrs, without
+    the wrapper's per-call checks (~10 us per call on these 16-unknown systems)."""
+    x, info = _POTRS(chol[0], b, lower=chol[1])
+    if info != 0:
+        raise ValueError(f"illegal value in {-info}th argument of internal potrs")
+    return x
+
+
+_POTRS = sla.lapack.dpotrs
 
 
 def _blocks(form, Z):
@@ -526,32 +625,77 @@ def _weight(lam_base, anchor):
     return min(1.0, float(np.max((d + _SAFETY) / (1.0 + d))))
 
 
-def _measure(form, Zr, abs_GT):
-    """(residual, min_eig) of a repaired dual, as :class:`DualRepair` reports them."""
-    res = np.abs(form.dual_map(Zr) - form.c)
-    scale = np.maximum(np.abs(form.c), abs_GT @ np.abs(Zr))
-    residual = float(np.max(res / np.maximum(scale, 1e-300)))
-    rel = np.empty(len(form.blocks))
-    for k, idx, B in _blocks(form, Zr):
-        rel[idx] = _relative_min_eig(np.linalg.eigvalsh(B))
-    return residual, float(rel.min())
-
-
-def _local_anchor(form, gram, Zl):
+def _local_anchor(form, lay, gram, Zl):
     """A strictly feasible dual point from the solver's own path (``Zl``, stacked: e.g. an
     interior-point iterate well before the end, whose dual residual is still at rounding
-    level), corrected onto G^T Z = c; (Z, per-block lambda_min) or None if not strictly inside."""
+    level), corrected onto G^T Z = c; (Z, per-block lambda_min in group order) or None if not
+    strictly inside (checked size group by size group, the smallest first: the first that
+    fails ends it)."""
     if Zl is None or not np.all(np.isfinite(Zl)):
         return None
-    Zs = _stack(form, _blocks(form, Zl))
-    Zs = Zs - form.G @ sla.cho_solve(gram, form.dual_map(Zs) - form.c, check_finite=False)
-    lam = np.empty(len(form.blocks))
-    for k, idx, B in _blocks(form, Zs):
-        ev = np.linalg.eigvalsh(B)
-        lam[idx] = ev[:, 0]
+    Zs = 0.5 * (Zl + Zl[lay.T])
+    Zs = Zs - form.G @ _cho_solve(gram, form.dual_map(Zs) - form.c)
+    X = (0.5 * (Zs + Zs[lay.T]))[lay.P]
+    lam = np.empty(lay.nb)
+    for k, c, sl, bsl in lay.groups:
+        ev = eigvalsh(X[sl].reshape(c, k, k))
+        lam[bsl] = ev[:, 0]
         if not np.all(_relative_min_eig(ev) > 1e3 * DUAL_ROUNDING):
             return None
     return Zs, lam
+
+
+def _residual(form, Zr, abs_GT):
+    """max_i |G^T Zr - c|_i / max(|c_i|, (|G|^T |Zr|)_i), as :class:`DualRepair` reports it."""
+    res = np.abs(form.dual_map(Zr) - form.c)
+    scale = np.maximum(np.abs(form.c), abs_GT @ np.abs(Zr))
+    return float(np.max(res / np.maximum(scale, 1e-300)))
+
+
+def _min_eig(lay, Zr):
+    """min_b lambda_min(Zr_b) / max |lambda(Zr_b)| (blocks symmetrised), as DualRepair reports it."""
+    lo, hi = _min_max_eig(lay, [0.5 * (Zr + Zr[lay.T])])
+    return float(_rel_min(lo, hi).min())
+
+
+def _measure(form, Zr, abs_GT):
+    """(residual, min_eig) of a repaired dual, as :class:`DualRepair` reports them."""
+    return _residual(form, Zr, abs_GT), _min_eig(layout(form), Zr)
+
+
+def _anchor_in_groups(anchor, lay):
+    """The anchor's per-block data in group order, built on its first use by the repair."""
+    if anchor.lam_min_g is None:
+        if anchor.linv is not None:
+            anchor.linv2 = [np.concatenate([Li, Li]) for Li in anchor.linv]
+        anchor.lam_min_g = anchor.lam_min[lay.order]
+    return anchor
+
+
+def _metric_correction_g(form, lay, anchor, r):
+    """:func:`_metric_correction` with eta in group order (the same products)."""
+    Gw = form.G @ _cho_solve(anchor.chol, r)
+    X = Gw[lay.P]
+    D = np.empty(form.stack_size)
+    eta = np.empty(lay.nb)
+    for (k, c, sl, bsl), (_, _, pos), Z1 in zip(lay.groups, lay.key, anchor.groups):
+        Xb = X[sl].reshape(c, k, k)
+        Db = -(Z1 @ Xb @ Z1)
+        D[pos] = Db.reshape(c, k * k)                      # symmetric: layout-free
+        eta[bsl] = np.sqrt(np.maximum(0.0, -np.einsum("bpq,bpq->b", Xb, Db)))
+    return D, eta
+
+
+def _shares_pair(lay, anchor, Za, Zb):
+    """:func:`_shares` of two stacked duals at once (one product and one eigvalsh per size
+    group for both), rows in group order."""
+    X = np.stack([0.5 * (Za + Za[lay.T]), 0.5 * (Zb + Zb[lay.T])])[:, lay.P]
+    d = np.empty((2, lay.nb))
+    for (k, c, sl, bsl), Li in zip(lay.groups, anchor.linv2):
+        Y = Li @ X[:, sl].reshape(2 * c, k, k) @ Li.transpose(0, 2, 1)
+        lam = eigvalsh(0.5 * (Y + Y.transpose(0, 2, 1)))[:, 0]
+        d[:, bsl] = np.maximum(0.0, -lam).reshape(2, c)
+    return d
 
 
 def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=None) -> DualRepair:
@@ -569,57 +713,96 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
     ``local``: a strictly feasible dual point of the same solve (stacked; :func:`_local_anchor`),
     tried as an anchor right after the Euclidean correction alone: near this state's optimum,
     its share costs far less gap than the state-independent anchors'.
+
+    With ``enough``, a candidate whose bound lies below the objective by more than the
+    tolerance can neither close the gap nor bound above the objective: it is formed and checked
+    only if no better candidate passes (at the end of the search, best bound first), which
+    returns what checking every candidate on the way returns.
     """
     lazy = isinstance(anchors, LazyAnchors)
     if not lazy:
         anchors = list(anchors)
     base = anchors.aset if lazy else anchors[0]
-    W = _blocks(form, Z)
-    nb = len(form.blocks)
-    Zsym = _stack(form, W)
+    lay = layout(form)
+    Zsym = 0.5 * (Z + Z[lay.T])
     r = form.dual_map(Zsym) - form.c
-    raw_res = float(np.max(np.abs(r))) / max(1.0, float(np.max(np.abs(form.c))))
-    Zc = Zsym - form.G @ sla.cho_solve(base.gram, r, check_finite=False)        # Euclidean least-norm correction
-    lam_raw, lam_c, raw_viol, rel_c = np.empty(nb), np.empty(nb), np.empty(nb), np.empty(nb)
-    eig = []
-    for (k, idx, B), (_, _, C) in zip(W, _blocks(form, Zc)):
-        lam_B, V = np.linalg.eigh(B)
-        eig.append((lam_B, V))
-        lam = np.linalg.eigvalsh(C)
-        lam_raw[idx], lam_c[idx], rel_c[idx] = lam_B[:, 0], lam[:, 0], _relative_min_eig(lam)
-        raw_viol[idx] = np.maximum(0.0, -lam_B[:, 0]) / np.maximum(1.0, np.maximum(-lam_B[:, 0], lam_B[:, -1]))
+    raw_res = float(np.max(np.abs(r))) / lay.c_max
+    Zc = Zsym - form.G @ _cho_solve(base.gram, r)        # Euclidean least-norm correction
+    # the solver's Z and its correction, every block, in one eigvalsh per size group (group order)
+    lo, hi = _min_max_eig(lay, [Zsym, 0.5 * (Zc + Zc[lay.T])])
+    lam_raw, lam_c = lo[0], lo[1]
+    rel_c = _rel_min(lo[1], hi[1])
+    raw_viol = np.maximum(0.0, -lam_raw) / np.maximum(1.0, np.maximum(-lam_raw, hi[0]))
     hz, hc = float(h @ Zsym), float(h @ Zc)
-    state = {"best": None, "first": None}      # best: (bound, Zr, t, residual, min_eig, source)
+    # best, first: (bound, Zr, t, residual, min_eig, source); pending: the deferred candidates
+    state = {"best": None, "first": None, "pending": []}
 
-    def consider(bound, Zr, t, source):
-        """Keep Zr if it passes the check and bounds better; True once the gap is closed."""
-        residual, min_eig = _measure(form, Zr, base.abs_GT)
-        if state["first"] is None:
-            state["first"] = (bound, Zr, t, residual, min_eig, source)
-        if residual <= DUAL_ROUNDING and -min_eig <= DUAL_ROUNDING:
-            if state["best"] is None or bound > state["best"][0]:
-                state["best"] = (bound, Zr, t, residual, min_eig, source)
+    def closes(bound):
+        return abs(enough[0] - bound) <= enough[1] * abs(enough[0])
+
+    def closed():
         b = state["best"]
-        return (b is not None and enough is not None
-                and abs(enough[0] - b[0]) <= enough[1] * abs(enough[0]))
+        return b is not None and enough is not None and closes(b[0])
+
+    def measured(bound, Zr, t, source, min_eig=None):
+        if callable(Zr):
+            Zr = Zr()
+        residual = _residual(form, Zr, base.abs_GT)
+        return (bound, Zr, t, residual, _min_eig(lay, Zr) if min_eig is None else min_eig, source)
+
+    def keep(cand):
+        if cand[3] <= DUAL_ROUNDING and -cand[4] <= DUAL_ROUNDING:
+            if state["best"] is None or cand[0] > state["best"][0]:
+                state["best"] = cand
+
+    def consider(bound, Zr, t, source, min_eig=None):
+        """Keep Zr (a stacked dual, or a function forming it) if it passes the check and
+        bounds better; True once the gap is closed. ``min_eig``: Zr's, when already known."""
+        if enough is not None and bound < enough[0] and not closes(bound):
+            entry = [bound, len(state["pending"]), Zr, t, source, min_eig]
+            state["pending"].append(entry)
+            if state["first"] is None:
+                state["first"] = entry
+            return closed()
+        cand = measured(bound, Zr, t, source, min_eig)
+        if state["first"] is None:
+            state["first"] = cand
+        keep(cand)
+        return closed()
+
+    def settle():
+        """Check the deferred candidates that would bound better than the best kept."""
+        pending, state["pending"] = state["pending"], []
+        for entry in sorted(pending, key=lambda e: (-e[0], e[1])):
+            if state["best"] is not None and entry[0] <= state["best"][0]:
+                break
+            cand = measured(entry[0], entry[2], entry[3], entry[4], entry[5])
+            if state["first"] is entry:
+                state["first"] = cand
+            keep(cand)
+            if state["best"] is cand:
+                break
 
     def anchor_candidates(anchor_list):
         for anchor in anchor_list:
+            anchor = _anchor_in_groups(anchor, lay)
             h1 = float(h @ anchor.Z)
             # Z1's metric: Zsym + D >= -(d + eta) Z1 per block; Euclidean: Zc >= -dc Z1
-            D, eta = _metric_correction(form, anchor.groups, anchor.chol, r)
-            d = np.maximum(0.0, -lam_raw) / anchor.lam_min + eta
-            dc = np.maximum(0.0, -lam_c) / anchor.lam_min
+            D, eta = _metric_correction_g(form, lay, anchor, r)
+            Zm = Zsym + D
+            d = np.maximum(0.0, -lam_raw) / anchor.lam_min_g + eta
+            dc = np.maximum(0.0, -lam_c) / anchor.lam_min_g
+            shares = _shares_pair(lay, anchor, Zm, Zc) if anchor.linv is not None else None
             cands = []
-            for base_Z, hb, dd in ((Zsym + D, hz + float(h @ D), d), (Zc, hc, dc)):
+            for j, (base_Z, hb, dd) in enumerate(((Zm, hz + float(h @ D), d), (Zc, hc, dc))):
                 # the bound from lambda_min and the generalised eigenvalue (tighter), each a candidate
-                for de in (dd, _shares(form, base_Z, anchor)) if anchor.linv is not None else (dd,):
+                for de in (dd, shares[j]) if shares is not None else (dd,):
                     t = min(1.0, float(np.max((de + _SAFETY) / (1.0 + de))))
                     cands.append((-((1.0 - t) * hb + t * h1), base_Z, t))          # -<h, (1 - t) base + t Z1>
             # the best bound first; the next only when it fails the check (rounding)
             for bound, base_Z, t in sorted(cands, key=lambda v: -v[0]):
                 kept = state["best"]
-                if consider(bound, (1.0 - t) * base_Z + t * anchor.Z, t, "anchor"):
+                if consider(bound, lambda b=base_Z, t=t, a=anchor: (1.0 - t) * b + t * a.Z, t, "anchor"):
                     return True
                 if state["best"] is not kept:
                     break
@@ -629,6 +812,8 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
 
     def face_duals():
         if not faces:
+            # the face needs the eigenvectors of the solver's Z (only here)
+            eig = [np.linalg.eigh(B) for _, _, B in _blocks(form, Z)]
             seen = []
             for tau in FACE_TAUS:
                 masks = _face_masks(eig, tau)
@@ -641,20 +826,25 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
         return faces
 
     def result():
-        bound, Zr, t, residual, min_eig, source = state["best"] or state["first"]
+        settle()
+        first = state["first"]
+        if state["best"] is None and isinstance(first, list):       # deferred, never checked
+            first = measured(first[0], first[2], first[3], first[4], first[5])
+        bound, Zr, t, residual, min_eig, source = state["best"] or first
         return DualRepair(Z=Zr, weight=t, residual=residual, violation=max(0.0, -min_eig), min_eig=min_eig,
                           raw_residual=raw_res, raw_violation=float(raw_viol.max()), source=source)
 
     # 1. the Euclidean correction alone, where it leaves Z inside the cone to rounding
-    if float(rel_c.min()) >= -DUAL_ROUNDING and consider(-hc, Zc, 0.0, "euclidean"):
+    min_c = float(rel_c.min())
+    if min_c >= -DUAL_ROUNDING and consider(-hc, Zc, 0.0, "euclidean", min_c):
         return result()
     # 1b. the solver's own strictly feasible point, as an anchor of the Euclidean correction
-    loc = _local_anchor(form, base.gram, local) if local is not None else None
+    loc = _local_anchor(form, lay, base.gram, local) if local is not None else None
     if loc is not None:
         Zl, lam_l = loc
         dc = np.maximum(0.0, -lam_c) / lam_l
         t = min(1.0, float(np.max((dc + _SAFETY) / (1.0 + dc))))
-        if consider(-((1.0 - t) * hc + t * float(h @ Zl)), (1.0 - t) * Zc + t * Zl, t, "local"):
+        if consider(-((1.0 - t) * hc + t * float(h @ Zl)), lambda t=t: (1.0 - t) * Zc + t * Zl, t, "local"):
             return result()
     # 2. the anchors already computed (once per form), one at a time
     cached = [a for a in anchors.aset.computed() if (a.mu, a.w) in anchors.keys] if lazy else anchors
@@ -667,7 +857,8 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
     # 4. the anchors not yet computed (computed now, cached on the form)
     if lazy and anchor_candidates([a for a in anchors if all(a is not c for c in cached)]):
         return result()
-    # 5. the face combined with the anchor that bounds best
+    # 5. the face combined with the anchor that bounds best (its choices compare with the best kept)
+    settle()
     all_anchors = list(anchors)
     for Zf, lam_f in face_duals():
         if not all_anchors:
@@ -682,12 +873,14 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
                 kept = state["best"]
                 if consider(bg, (1.0 - tg) * Zf + tg * a.Z, tg, "face+anchor"):
                     break
+                settle()
                 if state["best"] is not kept:
                     continue
         if state["best"] is not None and bf <= state["best"][0]:
             continue
         if consider(bf, (1.0 - tf) * Zf + tf * a.Z, tf, "face+anchor"):
             break
+        settle()
     if state["best"] is None and state["first"] is None:
         # nothing could be formed (no anchor, Zc outside the cone): Zc as it is, failing the check
         consider(-hc, Zc, 0.0, "euclidean")

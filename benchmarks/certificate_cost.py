@@ -1,0 +1,171 @@
+"""The numpy certificate's cost on the CSTR's warm on-line steps, this tree against a baseline.
+
+Run: ``python benchmarks/certificate_cost.py [--baseline REV] [--repeat 15] [--t-final 2.0]``.
+
+The states are those of a CSTR closed loop (``OnlineMPC(p, backend="ipm", warm_start=True)``,
+``UniformSampling(delta_min, delta_max)``, random vertices, seed 0, ``t_final`` 2.0: 27
+states). A fresh warm-started ipm solver then solves them in order, exactly as the controller
+does; every call of :func:`sdmpc.formulation.certify` it makes is recorded (its arguments) with
+the solution's ``certificate_time`` and ``repair_source`` (column ``in situ``: this tree's
+certificate inside the solve, measured once).
+
+Side by side, in one process: each recorded call is certified again ``--repeat`` times by this
+tree's ``certify`` and by the baseline's (the two modules ``sdmpc/formulation/certificate.py``
+and ``dual_repair.py`` of git revision ``--baseline``, loaded under another package name; each
+keeps its own anchors on the form, computed once before the timing), interleaved call by call,
+so machine load hits both alike. Per state: the medians of both, their ratio, the candidate
+each kept, and whether the verdicts agree (``feasible``, ``gap_ok``; the gaps of both printed).
+The summary gives medians over the warm states (every state after the first).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import importlib
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+
+import sdmpc
+import sdmpc.backends.contract as contract
+from sdmpc.formulation import certificate as new_cert
+from sdmpc.sim import RandomVertices, UniformSampling
+
+ROOT = Path(__file__).resolve().parents[1]
+#: main before the certificate's cost was worked on (2026-12-18)
+DEFAULT_BASELINE = "0881de1"
+
+
+def load_baseline(rev: str):
+    """The baseline's certificate module (with its own dual_repair) from git revision ``rev``."""
+    tmp = Path(tempfile.mkdtemp(prefix="cert_baseline_"))
+    for name in ("certificate.py", "dual_repair.py"):
+        text = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:sdmpc/formulation/{name}"],
+                              check=True, capture_output=True, text=True).stdout
+        (tmp / name).write_text(text)
+    pkg = types.ModuleType("_baseline_formulation")
+    pkg.__path__ = [str(tmp)]
+    sys.modules[pkg.__name__] = pkg
+    return importlib.import_module(pkg.__name__ + ".certificate")
+
+
+def closed_loop_states(t_final: float):
+    ex = sdmpc.examples.cstr()
+    p = ex.problem
+    ctrl = sdmpc.OnlineMPC(p, backend="ipm", warm_start=True)
+    sdmpc.sim.simulate(p, ctrl, ex.x0, t_final=t_final, sampling=UniformSampling(ex.delta_min, p.delta_max),
+                       uncertainty=RandomVertices(), seed=0)
+    return p, [np.asarray(r["x"], dtype=float) for r in ctrl.records]
+
+
+def recorded_calls(p, states):
+    """A fresh warm ipm solver on the states in order; per state (its certify calls, the solution)."""
+    solver = sdmpc.backends.get("ipm").setup(sdmpc.formulate(p), warm_start=True)
+    calls, orig = [], contract.certify
+
+    def record(form, y, h, Z=None, **kw):
+        calls[-1].append((form, np.array(y), np.array(h), None if Z is None else np.array(Z),
+                          {k: (None if v is None else (np.array(v) if isinstance(v, np.ndarray) else v))
+                           for k, v in kw.items()}))
+        return orig(form, y, h, Z, **kw)
+
+    contract.certify = record
+    out = []
+    try:
+        for x in states:
+            calls.append([])
+            sol = solver.solve(x)
+            out.append((calls[-1], sol))
+    finally:
+        contract.certify = orig
+    return out
+
+
+class Swap:
+    """Each implementation keeps its own AnchorSet on the form (and its relaxed form): the
+    baseline's ``anchor_set`` would otherwise replace the other's (a different class)."""
+
+    def __init__(self, forms):
+        self.forms = forms
+        self.active = "new"
+        self.slots = {(id(f), "old"): None for f in forms}
+
+    def use(self, who):
+        if who == self.active:
+            return
+        for f in self.forms:
+            self.slots[(id(f), self.active)] = f._dual_anchor
+            f._dual_anchor = self.slots.get((id(f), who))
+        self.active = who
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--baseline", default=DEFAULT_BASELINE, help="git revision of the baseline certificate")
+    ap.add_argument("--repeat", type=int, default=15)
+    ap.add_argument("--t-final", type=float, default=2.0)
+    args = ap.parse_args()
+    old_cert = load_baseline(args.baseline)
+    print(f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.machine()}, "
+          f"{os.cpu_count()} cores, python {platform.python_version()}, numpy {np.__version__}; "
+          f"baseline {args.baseline}, repeat {args.repeat}", flush=True)
+    p, states = closed_loop_states(args.t_final)
+    runs = recorded_calls(p, states)
+    forms = {id(f): f for calls, _ in runs for f, *_ in calls}
+    forms.update({id(f.relaxed): f.relaxed for f in list(forms.values()) if f.relaxed is not None})
+    swap = Swap(list(forms.values()))
+    # the new implementation's anchors are those the solves computed; the baseline's are
+    # computed now, by one pass over every call (not timed)
+    swap.use("old")
+    for calls, _ in runs:
+        for form, y, h, Z, kw in calls:
+            old_cert.certify(form, y, h, Z, **kw)
+    swap.use("new")
+
+    def timed(impl, who, call):
+        form, y, h, Z, kw = call
+        swap.use(who)
+        t0 = time.perf_counter()
+        c = impl.certify(form, y, h, Z, **kw)
+        return time.perf_counter() - t0, c
+
+    print(f"\n{'state':>5s} {'calls':>5s} {'in situ ms':>10s} {'old ms':>8s} {'new ms':>8s} {'new/old':>7s}  "
+          f"{'old source':>24s} {'new source':>24s} {'gap old':>9s} {'gap new':>9s} same")
+    rows = []
+    for i, (calls, sol) in enumerate(runs):
+        t_old, t_new = np.zeros(args.repeat), np.zeros(args.repeat)
+        for r in range(args.repeat):
+            for call in calls:
+                dt, c_old = timed(old_cert, "old", call)
+                t_old[r] += dt
+                dt, c_new = timed(new_cert, "new", call)
+                t_new[r] += dt
+        same = (c_old.feasible == c_new.feasible and c_old.gap_ok == c_new.gap_ok
+                and c_old.primal_within_tolerance == c_new.primal_within_tolerance)
+        rows.append((np.median(t_old), np.median(t_new), same, sol.certificate_time))
+        g = lambda v: "n/a" if v is None else f"{v:.1e}"    # noqa: E731
+        print(f"{i:5d} {len(calls):5d} {sol.certificate_time * 1e3:10.3f} {rows[-1][0] * 1e3:8.3f} "
+              f"{rows[-1][1] * 1e3:8.3f} {rows[-1][1] / rows[-1][0]:7.2f}  {c_old.repair_source:>24s} "
+              f"{c_new.repair_source:>24s} {g(c_old.gap):>9s} {g(c_new.gap):>9s} {'yes' if same else 'NO'}",
+              flush=True)
+    swap.use("new")
+    warm = np.array(rows[1:], dtype=float)
+    mo, mn, ms = np.median(warm[:, 0]), np.median(warm[:, 1]), np.median(warm[:, 3])
+    print(f"\nwarm states (1..{len(rows) - 1}): median certificate old {mo * 1e3:.3f} ms, new {mn * 1e3:.3f} ms, "
+          f"ratio of medians {mn / mo:.2f}, median of ratios {np.median(warm[:, 1] / warm[:, 0]):.2f}; "
+          f"in situ (new, inside the solve) {ms * 1e3:.3f} ms; verdicts agree on "
+          f"{sum(r[2] for r in rows)}/{len(rows)} states")
+    statuses = [sol.status for _, sol in runs]
+    print("statuses:", {s: statuses.count(s) for s in sorted(set(statuses))})
+    return 0 if all(r[2] for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
