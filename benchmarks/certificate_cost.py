@@ -14,8 +14,9 @@ tree's ``certify`` and by the baseline's (the two modules ``sdmpc/formulation/ce
 and ``dual_repair.py`` of git revision ``--baseline``, loaded under another package name; each
 keeps its own anchors on the form, computed once before the timing), interleaved call by call,
 so machine load hits both alike. Per state: the medians of both, their ratio, the candidate
-each kept, and whether the verdicts agree (``feasible``, ``gap_ok``; the gaps of both printed).
-The summary gives medians over the warm states (every state after the first).
+each kept, whether the verdicts agree (``feasible``, ``gap_ok``; the gaps of both printed), whether
+the primal measures are bit for bit the same (``primal``: violations per block, scaled
+violation, strict slack) and the absolute difference of the two gaps (``|dgap|``). The summary gives medians over the warm states (every state after the first).
 """
 from __future__ import annotations
 
@@ -137,7 +138,7 @@ def main() -> int:
         return time.perf_counter() - t0, c
 
     print(f"\n{'state':>5s} {'calls':>5s} {'in situ ms':>10s} {'old ms':>8s} {'new ms':>8s} {'new/old':>7s}  "
-          f"{'old source':>24s} {'new source':>24s} {'gap old':>9s} {'gap new':>9s} same")
+          f"{'old source':>24s} {'new source':>24s} {'gap old':>9s} {'gap new':>9s} same primal |dgap|")
     rows = []
     for i, (calls, sol) in enumerate(runs):
         t_old, t_new = np.zeros(args.repeat), np.zeros(args.repeat)
@@ -149,19 +150,27 @@ def main() -> int:
                 t_new[r] += dt
         same = (c_old.feasible == c_new.feasible and c_old.gap_ok == c_new.gap_ok
                 and c_old.primal_within_tolerance == c_new.primal_within_tolerance)
-        rows.append((np.median(t_old), np.median(t_new), same, sol.certificate_time))
+        # the primal measures bit for bit, and the repaired dual's bound
+        bits = (c_old.max_violation == c_new.max_violation and c_old.scaled_violation == c_new.scaled_violation
+                and c_old.strict_slack == c_new.strict_slack and c_old.block_violations == c_new.block_violations
+                and c_old.worst_block == c_new.worst_block)
+        dgap = (0.0 if c_old.gap == c_new.gap else np.inf if None in (c_old.gap, c_new.gap)
+                else abs(c_old.gap - c_new.gap))
+        rows.append((np.median(t_old), np.median(t_new), same, sol.certificate_time, bits, dgap))
         g = lambda v: "n/a" if v is None else f"{v:.1e}"    # noqa: E731
         print(f"{i:5d} {len(calls):5d} {sol.certificate_time * 1e3:10.3f} {rows[-1][0] * 1e3:8.3f} "
               f"{rows[-1][1] * 1e3:8.3f} {rows[-1][1] / rows[-1][0]:7.2f}  {c_old.repair_source:>24s} "
-              f"{c_new.repair_source:>24s} {g(c_old.gap):>9s} {g(c_new.gap):>9s} {'yes' if same else 'NO'}",
+              f"{c_new.repair_source:>24s} {g(c_old.gap):>9s} {g(c_new.gap):>9s} {'yes' if same else 'NO':>4s} "
+              f"{'=' if bits else 'DIFF':>6s} {dgap:6.0e}",
               flush=True)
     swap.use("new")
-    warm = np.array(rows[1:], dtype=float)
+    warm = np.array([r[:4] for r in rows[1:]], dtype=float)
     mo, mn, ms = np.median(warm[:, 0]), np.median(warm[:, 1]), np.median(warm[:, 3])
     print(f"\nwarm states (1..{len(rows) - 1}): median certificate old {mo * 1e3:.3f} ms, new {mn * 1e3:.3f} ms, "
           f"ratio of medians {mn / mo:.2f}, median of ratios {np.median(warm[:, 1] / warm[:, 0]):.2f}; "
           f"in situ (new, inside the solve) {ms * 1e3:.3f} ms; verdicts agree on "
-          f"{sum(r[2] for r in rows)}/{len(rows)} states")
+          f"{sum(r[2] for r in rows)}/{len(rows)} states; primal measures bit-identical on "
+          f"{sum(r[4] for r in rows)}/{len(rows)}; largest |gap difference| {max(r[5] for r in rows):.1e}")
     statuses = [sol.status for _, sol in runs]
     print("statuses:", {s: statuses.count(s) for s in sorted(set(statuses))})
     return 0 if all(r[2] for r in rows) else 1

@@ -166,22 +166,26 @@ def _primal_violations(form, S):
     """Everything the primal certificate needs from the eigenvalues, one batched eigvalsh per size.
 
     Per block size the primal blocks S_b and their Jacobi-scaled versions are stacked into one
-    array and passed to a single ``eigvalsh`` call (3 LAPACK batches for the CSTR).
+    array and passed to a single ``eigvalsh`` call (3 LAPACK batches for the CSTR); the
+    symmetrisation and the scaling are done for all blocks at once (the same operations, entry
+    by entry, as :func:`_jacobi_scaled` on each size group).
     Returns (primal violation per block, lambda_min per block, worst scaled violation), block
     arrays in the order of the form's size groups (``layout(form).order``).
     """
     lay = layout(form)
     X = (0.5 * (S + S[lay.T]))[lay.P]          # every block symmetrised, gathered by size
-    viol = np.empty(lay.nb)
-    lam_min = np.empty(lay.nb)
-    scaled = 0.0
+    d = np.abs(X[lay.diag])
+    d = np.maximum(d, (1e-12 * np.maximum.reduceat(d, lay.dstart) + 1e-300)[lay.dblock])
+    r = 1.0 / np.sqrt(d)
+    XJ = np.stack([X, X * r[lay.jrow] * r[lay.jcol]])
+    lo, hi = np.empty((2, lay.nb)), np.empty((2, lay.nb))
     for k, c, sl, bsl in lay.groups:
-        Sm = X[sl].reshape(c, k, k)
-        lam = eigvalsh(np.concatenate([Sm, _jacobi_scaled(Sm)]))
-        viol[bsl] = _relative_violation(lam[:c])
-        lam_min[bsl] = lam[:c, 0]
-        scaled = max(scaled, float(np.max(-lam[c:, 0])))
-    return viol, lam_min, max(0.0, scaled)
+        lam = eigvalsh(XJ[:, sl].reshape(2 * c, k, k))
+        lo[:, bsl] = lam[:, 0].reshape(2, c)
+        hi[:, bsl] = lam[:, -1].reshape(2, c)
+    viol = np.maximum(0.0, -lo[0]) / np.maximum(1.0, np.maximum(-lo[0], hi[0]))
+    scaled = float(np.max(-lo[1])) if lay.nb else 0.0
+    return viol, lo[0], max(0.0, scaled)
 
 
 def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None, *,

@@ -177,6 +177,25 @@ class _Layout:
             boff += c
         self.T = T
         self.P = np.concatenate(P) if P else np.zeros(0, dtype=int)
+        # the Jacobi scaling of all gathered blocks at once: every block's diagonal entries
+        # (``diag``, blocks in group order; ``dstart``: where each block's begin, ``dblock``:
+        # the block of each), and for every gathered entry (block j, row a, column b) the
+        # diagonal entries of its row and column (``jrow``, ``jcol``: indices into ``diag``)
+        diag, dstart, dblock, jrow, jcol = [], [], [], [], []
+        off = dn = 0
+        for b, (k, c, sl, bsl) in enumerate((g for g in groups)):
+            a, bb = np.divmod(np.arange(k * k), k)
+            for j in range(c):
+                diag.append(off + j * k * k + np.arange(k) * (k + 1))
+                dstart.append(dn)
+                dblock.append(np.full(k, len(dstart) - 1))
+                jrow.append(dn + a)
+                jcol.append(dn + bb)
+                dn += k
+            off += c * k * k
+        cat = (lambda v: np.concatenate(v) if v else np.zeros(0, dtype=int))
+        self.diag, self.dstart, self.dblock = cat(diag), np.array(dstart, dtype=int), cat(dblock)
+        self.jrow, self.jcol = cat(jrow), cat(jcol)
         self.groups = groups
         self.order = np.concatenate(order) if order else np.zeros(0, dtype=int)
         self.nb = boff
@@ -838,7 +857,13 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
     min_c = float(rel_c.min())
     if min_c >= -DUAL_ROUNDING and consider(-hc, Zc, 0.0, "euclidean", min_c):
         return result()
-    # 1b. the solver's own strictly feasible point, as an anchor of the Euclidean correction
+    # 2. the anchors already computed (once per form), one at a time
+    cached = [a for a in anchors.aset.computed() if (a.mu, a.w) in anchors.keys] if lazy else anchors
+    if cached and anchor_candidates(sorted(cached, key=lambda a: -a.mu)):
+        return result()
+    # 2b. the solver's own strictly feasible point, as an anchor of the Euclidean correction
+    # (after the cached anchors: on the suite and the CSTR loop, wherever it closed the gap they
+    # did too, and on the CSTR's warm steps it is rarely strictly inside; benchmarks/README.md)
     loc = _local_anchor(form, lay, base.gram, local) if local is not None else None
     if loc is not None:
         Zl, lam_l = loc
@@ -846,10 +871,6 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
         t = min(1.0, float(np.max((dc + _SAFETY) / (1.0 + dc))))
         if consider(-((1.0 - t) * hc + t * float(h @ Zl)), lambda t=t: (1.0 - t) * Zc + t * Zl, t, "local"):
             return result()
-    # 2. the anchors already computed (once per form), one at a time
-    cached = [a for a in anchors.aset.computed() if (a.mu, a.w) in anchors.keys] if lazy else anchors
-    if cached and anchor_candidates(sorted(cached, key=lambda a: -a.mu)):
-        return result()
     # 3. the face without an anchor, where W_b stays PSD to rounding
     for Zf, lam_f in face_duals():
         if consider(-float(h @ Zf), Zf, 0.0, "face"):
