@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dual_repair import DUAL_ROUNDING, anchor_set, eigvalsh, layout, repair_dual
+from .dual_repair import DUAL_ROUNDING, LazyField, anchor_set, eigvalsh, layout, repair_dual
 
 __all__ = [
     "TOL_VIOLATION", "TOL_SCALED_VIOLATION", "TOL_GAP", "DUAL_ROUNDING", "FARKAS_RADIUS",
@@ -60,7 +60,8 @@ class Certificate:
     strict_slack: float          # min over strict blocks of lambda_min(S) + margin (> 0: strict LMIs hold)
     gap: float | None            # duality gap with the repaired dual, relative to |eps~| (None: no dual)
     dual_residual: float | None  # the solver's own dual: max |G^T Z - c| / max(1, max |c|)
-    dual_violation: float | None # the solver's own dual: worst relative negative eigenvalue
+    # the solver's own dual: worst relative negative eigenvalue (computed when first read)
+    dual_violation: float | None = LazyField()
     scaled_violation: float = np.inf   # worst violation of the Jacobi-scaled blocks
     gap_raw: float | None = None       # the gap with the solver's dual as returned (not a bound)
     repair_weight: float | None = None       # weight of the anchor in the repaired dual
@@ -251,7 +252,8 @@ def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None, *,
         return cert
     cert.gap, rep, Zr, rel = best
     cert.gap_raw = abs(cy + float(h @ Z)) / abs(cy) if cy != 0 else np.inf
-    cert.dual_residual, cert.dual_violation = rep.raw_residual, rep.raw_violation
+    # the solver's own dual violation as the repair left it: computed when first read
+    cert.dual_residual, cert.dual_violation = rep.raw_residual, LazyField.peek(rep, "raw_violation")
     cert.repair_weight, cert.repaired_residual, cert.repaired_min_eig = rep.weight, rep.residual, rep.min_eig
     cert.repaired_Z = Zr
     if rep.exact and cy != 0:

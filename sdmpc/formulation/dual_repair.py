@@ -110,6 +110,42 @@ _NEWTON_MAX = 200
 _MID_MU = ANCHOR_MUS[len(ANCHOR_MUS) // 2]
 
 
+class Deferred:
+    """A value not computed yet: a zero-argument function, called on first access of a
+    :class:`LazyField` holding it."""
+
+    __slots__ = ("compute",)
+
+    def __init__(self, compute):
+        self.compute = compute
+
+
+class LazyField:
+    """A dataclass field that may be set to a :class:`Deferred`: computed on first access, then
+    kept. For diagnostics the status rule does not use (the solver's raw dual violation needs an
+    eigenvalue decomposition of every block that the repair otherwise skips); the value read is
+    the one an eager computation gives. ``peek`` hands the stored (possibly deferred) value on."""
+
+    def __set_name__(self, owner, name):
+        self.slot = "_lazy_" + name
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return None                                  # the field's default
+        v = obj.__dict__.get(self.slot)
+        if isinstance(v, Deferred):
+            v = obj.__dict__[self.slot] = v.compute()
+        return v
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.slot] = value
+
+    @staticmethod
+    def peek(obj, name):
+        """The stored value of field ``name`` of ``obj``, a Deferred left unevaluated."""
+        return obj.__dict__.get("_lazy_" + name)
+
+
 @dataclass
 class DualAnchor:
     """A strictly feasible dual point Z1 of one ConicForm and what the repair needs of it."""
@@ -142,7 +178,8 @@ class DualRepair:
     violation: float         # max_b max(0, -lambda_min(Z_b)) / max |lambda(Z_b)|
     min_eig: float           # min_b lambda_min(Z_b) / max |lambda(Z_b)| (signed)
     raw_residual: float      # the solver's Z: max |G^T Z - c| / max(1, max |c|)
-    raw_violation: float     # the solver's Z: max_b max(0, -lambda_min) / max(1, max |lambda|)
+    # the solver's Z: max_b max(0, -lambda_min) / max(1, max |lambda|) (computed when first read)
+    raw_violation: float = LazyField()
     source: str = ""         # the candidate kept: "euclidean", "local", "anchor", "face", "face+anchor"
 
     @property
@@ -747,11 +784,20 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
     r = form.dual_map(Zsym) - form.c
     raw_res = float(np.max(np.abs(r))) / lay.c_max
     Zc = Zsym - form.G @ _cho_solve(base.gram, r)        # Euclidean least-norm correction
-    # the solver's Z and its correction, every block, in one eigvalsh per size group (group order)
-    lo, hi = _min_max_eig(lay, [Zsym, 0.5 * (Zc + Zc[lay.T])])
-    lam_raw, lam_c = lo[0], lo[1]
-    rel_c = _rel_min(lo[1], hi[1])
-    raw_viol = np.maximum(0.0, -lam_raw) / np.maximum(1.0, np.maximum(-lam_raw, hi[0]))
+    # the correction's blocks (group order); the solver's own only where needed (raw_eig)
+    lo, hi = _min_max_eig(lay, [0.5 * (Zc + Zc[lay.T])])
+    lam_c = lo[0]
+    rel_c = _rel_min(lo[0], hi[0])
+    raw = []
+
+    def raw_eig():
+        """(lambda_min per block in group order, raw violation) of the solver's Z."""
+        if not raw:
+            lr, hr = _min_max_eig(lay, [Zsym])
+            viol = np.maximum(0.0, -lr[0]) / np.maximum(1.0, np.maximum(-lr[0], hr[0]))
+            raw.extend((lr[0], float(viol.max())))
+        return raw
+
     hz, hc = float(h @ Zsym), float(h @ Zc)
     # best, first: (bound, Zr, t, residual, min_eig, source); pending: the deferred candidates
     state = {"best": None, "first": None, "pending": []}
@@ -802,6 +848,9 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
             if state["best"] is cand:
                 break
 
+    def weight(de):
+        return min(1.0, float(np.max((de + _SAFETY) / (1.0 + de))))
+
     def anchor_candidates(anchor_list):
         for anchor in anchor_list:
             anchor = _anchor_in_groups(anchor, lay)
@@ -809,17 +858,46 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
             # Z1's metric: Zsym + D >= -(d + eta) Z1 per block; Euclidean: Zc >= -dc Z1
             D, eta = _metric_correction_g(form, lay, anchor, r)
             Zm = Zsym + D
-            d = np.maximum(0.0, -lam_raw) / anchor.lam_min_g + eta
+            hm = hz + float(h @ D)
             dc = np.maximum(0.0, -lam_c) / anchor.lam_min_g
             shares = _shares_pair(lay, anchor, Zm, Zc) if anchor.linv is not None else None
-            cands = []
-            for j, (base_Z, hb, dd) in enumerate(((Zm, hz + float(h @ D), d), (Zc, hc, dc))):
-                # the bound from lambda_min and the generalised eigenvalue (tighter), each a candidate
-                for de in (dd, shares[j]) if shares is not None else (dd,):
-                    t = min(1.0, float(np.max((de + _SAFETY) / (1.0 + de))))
-                    cands.append((-((1.0 - t) * hb + t * h1), base_Z, t))          # -<h, (1 - t) base + t Z1>
+            # the candidates in the order they are listed (ties keep it): Z1's metric with
+            # lambda_min's bound d = max(0, -lambda_min(Z_b)) / lambda_min(Z1_b) + eta_b (needs the
+            # solver's own eigenvalues) and with the generalised eigenvalue, then the Euclidean
+            # correction with both; each -<h, (1 - t) base + t Z1>
+            cands = [None]
+            if shares is not None:
+                t = weight(shares[0])
+                cands.append((-((1.0 - t) * hm + t * h1), Zm, t))
+            t = weight(dc)
+            cands.append((-((1.0 - t) * hc + t * h1), Zc, t))
+            if shares is not None:
+                t = weight(shares[1])
+                cands.append((-((1.0 - t) * hc + t * h1), Zc, t))
+            tried = 0
+            if shares is not None and not raw and hm < h1:
+                # d >= eta: the lambda_min candidate's weight is at least that of eta alone, and
+                # its bound (decreasing in t as hm < h1) at most that of eta alone, up to a few
+                # units of rounding (margin). When the generalised eigenvalue's candidate bounds
+                # better than that and than the Euclidean ones, it is the first of the sorted
+                # candidates: tried without the solver's eigenvalues, which are computed only
+                # if it is not kept (the search then goes on exactly as below)
+                t = weight(eta)
+                upper = -((1.0 - t) * hm + t * h1) + 1e-14 * (abs(hm) + abs(h1))
+                top = cands[1]
+                if top[0] > upper and all(top[0] > c[0] for c in cands[2:]):
+                    kept = state["best"]
+                    if consider(top[0], lambda b=Zm, t=top[2], a=anchor: (1.0 - t) * b + t * a.Z, top[2], "anchor"):
+                        return True
+                    if state["best"] is not kept:
+                        continue
+                    tried = 1
+            d = np.maximum(0.0, -raw_eig()[0]) / anchor.lam_min_g + eta
+            t = weight(d)
+            cands[0] = (-((1.0 - t) * hm + t * h1), Zm, t)
+            order = sorted(cands, key=lambda v: -v[0])
             # the best bound first; the next only when it fails the check (rounding)
-            for bound, base_Z, t in sorted(cands, key=lambda v: -v[0]):
+            for bound, base_Z, t in order[tried:]:
                 kept = state["best"]
                 if consider(bound, lambda b=base_Z, t=t, a=anchor: (1.0 - t) * b + t * a.Z, t, "anchor"):
                     return True
@@ -851,7 +929,8 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
             first = measured(first[0], first[2], first[3], first[4], first[5])
         bound, Zr, t, residual, min_eig, source = state["best"] or first
         return DualRepair(Z=Zr, weight=t, residual=residual, violation=max(0.0, -min_eig), min_eig=min_eig,
-                          raw_residual=raw_res, raw_violation=float(raw_viol.max()), source=source)
+                          raw_residual=raw_res, source=source,
+                          raw_violation=raw[1] if raw else Deferred(lambda: raw_eig()[1]))
 
     # 1. the Euclidean correction alone, where it leaves Z inside the cone to rounding
     min_c = float(rel_c.min())
