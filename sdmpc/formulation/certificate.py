@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dual_repair import DUAL_ROUNDING, LazyField, anchor_set, eigvalsh, layout, repair_dual
+from .dual_repair import DUAL_ROUNDING, LazyField, _min_max_eig, anchor_set, eigvalsh, layout, repair_dual
 
 __all__ = [
     "TOL_VIOLATION", "TOL_SCALED_VIOLATION", "TOL_GAP", "DUAL_ROUNDING", "FARKAS_RADIUS",
@@ -163,11 +163,20 @@ def _relative_violation(lam):
     return np.maximum(0.0, -lam[:, 0]) / np.maximum(1.0, np.maximum(-lam[:, 0], lam[:, -1]))
 
 
+#: a block whose lambda_min(S_b) exceeds this times max_i |S_b[i, i]| is positive definite with
+#: a margin that rounding cannot take away from its Jacobi-scaled version: lambda_min(D^-1/2 S_b
+#: D^-1/2) >= lambda_min(S_b) / max(D), and both eigenvalue computations err by at most ~k^2 u
+#: (~2e-14 at k = 12) relative to max(D) and to the scaled block's norm (<= k), so its computed
+#: lambda_min is positive and it adds nothing to the scaled violation: not decomposed
+_JACOBI_SKIP = 1e-10
+
+
 def _primal_violations(form, S):
     """Everything the primal certificate needs from the eigenvalues, one batched eigvalsh per size.
 
-    Per block size the primal blocks S_b and their Jacobi-scaled versions are stacked into one
-    array and passed to a single ``eigvalsh`` call (3 LAPACK batches for the CSTR); the
+    Per block size one ``eigvalsh`` call for the primal blocks S_b, then one for the
+    Jacobi-scaled versions of those not provably positive definite with a margin
+    (:data:`_JACOBI_SKIP`; the others add exactly 0 to the scaled violation); the
     symmetrisation and the scaling are done for all blocks at once (the same operations, entry
     by entry, as :func:`_jacobi_scaled` on each size group).
     Returns (primal violation per block, lambda_min per block, worst scaled violation), block
@@ -175,18 +184,23 @@ def _primal_violations(form, S):
     """
     lay = layout(form)
     X = (0.5 * (S + S[lay.T]))[lay.P]          # every block symmetrised, gathered by size
+    lo, hi = _min_max_eig(lay, X[None], gathered=True)
+    lo, hi = lo[0], hi[0]
+    viol = np.maximum(0.0, -lo) / np.maximum(1.0, np.maximum(-lo, hi))
     d = np.abs(X[lay.diag])
-    d = np.maximum(d, (1e-12 * np.maximum.reduceat(d, lay.dstart) + 1e-300)[lay.dblock])
-    r = 1.0 / np.sqrt(d)
-    XJ = np.stack([X, X * r[lay.jrow] * r[lay.jcol]])
-    lo, hi = np.empty((2, lay.nb)), np.empty((2, lay.nb))
-    for k, c, sl, bsl in lay.groups:
-        lam = eigvalsh(XJ[:, sl].reshape(2 * c, k, k))
-        lo[:, bsl] = lam[:, 0].reshape(2, c)
-        hi[:, bsl] = lam[:, -1].reshape(2, c)
-    viol = np.maximum(0.0, -lo[0]) / np.maximum(1.0, np.maximum(-lo[0], hi[0]))
-    scaled = float(np.max(-lo[1])) if lay.nb else 0.0
-    return viol, lo[0], max(0.0, scaled)
+    dmax = np.maximum.reduceat(d, lay.dstart) if lay.nb else d
+    need = ~(lo > _JACOBI_SKIP * dmax)
+    scaled = 0.0
+    if need.any():
+        d = np.maximum(d, (1e-12 * dmax + 1e-300)[lay.dblock])
+        r = 1.0 / np.sqrt(d)
+        J = X * r[lay.jrow] * r[lay.jcol]
+        for k, c, sl, bsl in lay.groups:
+            sel = need[bsl]
+            if sel.any():
+                lam = eigvalsh(J[sl].reshape(c, k, k)[sel])
+                scaled = max(scaled, float(np.max(-lam[:, 0])))
+    return viol, lo, max(0.0, scaled)
 
 
 def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None, *,

@@ -252,17 +252,20 @@ def layout(form) -> _Layout:
     return lay
 
 
-def _min_max_eig(lay, vecs):
+def _min_max_eig(lay, vecs, eig=None, gathered=False):
     """(lambda_min, lambda_max) of every block of each stacked vector of ``vecs`` (each already
     symmetrised: ``0.5 * (Z + Z[T])``), arrays (len(vecs), blocks) in group order: one
-    ``eigvalsh`` per size group for all the vectors."""
+    ``eigvalsh`` per size group for all the vectors. ``gathered``: ``vecs`` is an array
+    (m, entries) already in group order (``Z[lay.P]``)."""
     m = len(vecs)
-    X = np.stack(vecs)[:, lay.P] if m > 1 else vecs[0][lay.P][None]
+    X = vecs if gathered else np.stack(vecs)[:, lay.P] if m > 1 else vecs[0][lay.P][None]
     lo, hi = np.empty((m, lay.nb)), np.empty((m, lay.nb))
     for k, c, sl, bsl in lay.groups:
-        lam = eigvalsh(X[:, sl].reshape(m * c, k, k))
+        lam = (eig or _eigvalsh_unchecked)(X[:, sl].reshape(m * c, k, k))
         lo[:, bsl] = lam[:, 0].reshape(m, c)
         hi[:, bsl] = lam[:, -1].reshape(m, c)
+    if eig is None and not np.isfinite(lo).all():        # as np.linalg.eigvalsh: it raises
+        return _min_max_eig(lay, vecs, np.linalg.eigvalsh, gathered)
     return lo, hi
 
 
@@ -283,6 +286,13 @@ def eigvalsh(a):
     if not np.isfinite(lam[..., 0]).all():
         return np.linalg.eigvalsh(a)
     return lam
+
+
+def _eigvalsh_unchecked(a):
+    """:func:`eigvalsh` whose caller checks that every lambda_min is finite (LAPACK fills a
+    matrix that did not converge with NaN) and redoes the batch with ``np.linalg.eigvalsh``
+    otherwise: one check per batch of size groups instead of one per call."""
+    return _EIGVALSH_LO(a, signature="d->d") if _EIGVALSH_LO is not None else np.linalg.eigvalsh(a)
 
 
 def _rel_min(lo, hi):
@@ -746,12 +756,15 @@ def _shares_pair(lay, anchor, Za, Zb):
     """:func:`_shares` of two stacked duals at once (one product and one eigvalsh per size
     group for both), rows in group order."""
     X = np.stack([0.5 * (Za + Za[lay.T]), 0.5 * (Zb + Zb[lay.T])])[:, lay.P]
-    d = np.empty((2, lay.nb))
+    lo = np.empty((2, lay.nb))
     for (k, c, sl, bsl), Li in zip(lay.groups, anchor.linv2):
         Y = Li @ X[:, sl].reshape(2 * c, k, k) @ Li.transpose(0, 2, 1)
-        lam = eigvalsh(0.5 * (Y + Y.transpose(0, 2, 1)))[:, 0]
-        d[:, bsl] = np.maximum(0.0, -lam).reshape(2, c)
-    return d
+        lo[:, bsl] = _eigvalsh_unchecked(0.5 * (Y + Y.transpose(0, 2, 1)))[:, 0].reshape(2, c)
+    if not np.isfinite(lo).all():                         # as np.linalg.eigvalsh: it raises
+        for (k, c, sl, bsl), Li in zip(lay.groups, anchor.linv2):
+            Y = Li @ X[:, sl].reshape(2 * c, k, k) @ Li.transpose(0, 2, 1)
+            np.linalg.eigvalsh(0.5 * (Y + Y.transpose(0, 2, 1)))
+    return np.maximum(0.0, -lo)
 
 
 def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=None) -> DualRepair:
