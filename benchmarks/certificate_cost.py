@@ -6,8 +6,11 @@ The states are those of a CSTR closed loop (``OnlineMPC(p, backend="ipm", warm_s
 ``UniformSampling(delta_min, delta_max)``, random vertices, seed 0, ``t_final`` 2.0: 27
 states). A fresh warm-started ipm solver then solves them in order, exactly as the controller
 does; every call of :func:`sdmpc.formulation.certify` it makes is recorded (its arguments) with
-the solution's ``certificate_time`` and ``repair_source`` (column ``in situ``: this tree's
-certificate inside the solve, measured once).
+the solution's ``repair_source``.
+
+In situ (columns ``situ old``, ``situ new``): the ``certificate_time`` the solves report, i.e.
+inside the controller's step (caches as the kernel left them), of two fresh warm ipm solvers
+solving the states alternately, one certifying with the baseline; medians over ``--rounds``.
 
 Side by side, in one process: each recorded call is certified again ``--repeat`` times by this
 tree's ``certify`` and by the baseline's (the two modules ``sdmpc/formulation/certificate.py``
@@ -89,6 +92,32 @@ def recorded_calls(p, states):
     return out
 
 
+def in_situ(p, states, old_cert, rounds: int):
+    """Both certificates inside the solves, side by side: two fresh warm ipm solvers (each on
+    its own form, so each keeps its own anchors), one certifying with the baseline, solving
+    the states in order, state by state alternately; ``rounds`` times over (fresh solvers each
+    round). Per state the median ``certificate_time`` of each, and the statuses."""
+    t_old = np.zeros((rounds, len(states)))
+    t_new = np.zeros((rounds, len(states)))
+    st_old, st_new = [], []
+    orig = contract.certify
+    for r in range(rounds):
+        a = sdmpc.backends.get("ipm").setup(sdmpc.formulate(p), warm_start=True)
+        b = sdmpc.backends.get("ipm").setup(sdmpc.formulate(p), warm_start=True)
+        for i, x in enumerate(states):
+            contract.certify = old_cert.certify
+            try:
+                sa = a.solve(x)
+            finally:
+                contract.certify = orig
+            sb = b.solve(x)
+            t_old[r, i], t_new[r, i] = sa.certificate_time, sb.certificate_time
+            if r == 0:
+                st_old.append(sa.status)
+                st_new.append(sb.status)
+    return np.median(t_old, axis=0), np.median(t_new, axis=0), st_old, st_new
+
+
 class Swap:
     """Each implementation keeps its own AnchorSet on the form (and its relaxed form): the
     baseline's ``anchor_set`` would otherwise replace the other's (a different class)."""
@@ -112,6 +141,7 @@ def main() -> int:
     ap.add_argument("--baseline", default=DEFAULT_BASELINE, help="git revision of the baseline certificate")
     ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--t-final", type=float, default=2.0)
+    ap.add_argument("--rounds", type=int, default=5, help="rounds of the in-situ comparison")
     args = ap.parse_args()
     old_cert = load_baseline(args.baseline)
     print(f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.machine()}, "
@@ -137,7 +167,8 @@ def main() -> int:
         c = impl.certify(form, y, h, Z, **kw)
         return time.perf_counter() - t0, c
 
-    print(f"\n{'state':>5s} {'calls':>5s} {'in situ ms':>10s} {'old ms':>8s} {'new ms':>8s} {'new/old':>7s}  "
+    ins_old, ins_new, st_old, st_new = in_situ(p, states, old_cert, args.rounds)
+    print(f"\n{'state':>5s} {'calls':>5s} {'situ old':>8s} {'situ new':>8s} {'old ms':>8s} {'new ms':>8s} {'new/old':>7s}  "
           f"{'old source':>24s} {'new source':>24s} {'gap old':>9s} {'gap new':>9s} same primal |dgap|")
     rows = []
     for i, (calls, sol) in enumerate(runs):
@@ -156,23 +187,28 @@ def main() -> int:
                 and c_old.worst_block == c_new.worst_block)
         dgap = (0.0 if c_old.gap == c_new.gap else np.inf if None in (c_old.gap, c_new.gap)
                 else abs(c_old.gap - c_new.gap))
-        rows.append((np.median(t_old), np.median(t_new), same, sol.certificate_time, bits, dgap))
+        rows.append((np.median(t_old), np.median(t_new), same, ins_new[i], bits, dgap, ins_old[i]))
         g = lambda v: "n/a" if v is None else f"{v:.1e}"    # noqa: E731
-        print(f"{i:5d} {len(calls):5d} {sol.certificate_time * 1e3:10.3f} {rows[-1][0] * 1e3:8.3f} "
+        print(f"{i:5d} {len(calls):5d} {ins_old[i] * 1e3:8.3f} {ins_new[i] * 1e3:8.3f} {rows[-1][0] * 1e3:8.3f} "
               f"{rows[-1][1] * 1e3:8.3f} {rows[-1][1] / rows[-1][0]:7.2f}  {c_old.repair_source:>24s} "
               f"{c_new.repair_source:>24s} {g(c_old.gap):>9s} {g(c_new.gap):>9s} {'yes' if same else 'NO':>4s} "
               f"{'=' if bits else 'DIFF':>6s} {dgap:6.0e}",
               flush=True)
     swap.use("new")
-    warm = np.array([r[:4] for r in rows[1:]], dtype=float)
-    mo, mn, ms = np.median(warm[:, 0]), np.median(warm[:, 1]), np.median(warm[:, 3])
-    print(f"\nwarm states (1..{len(rows) - 1}): median certificate old {mo * 1e3:.3f} ms, new {mn * 1e3:.3f} ms, "
-          f"ratio of medians {mn / mo:.2f}, median of ratios {np.median(warm[:, 1] / warm[:, 0]):.2f}; "
-          f"in situ (new, inside the solve) {ms * 1e3:.3f} ms; verdicts agree on "
+    warm = np.array([r[:4] + r[6:7] for r in rows[1:]], dtype=float)
+    mo, mn = np.median(warm[:, 0]), np.median(warm[:, 1])
+    so, sn = np.median(warm[:, 4]), np.median(warm[:, 3])
+    print(f"\nwarm states (1..{len(rows) - 1}), medians: in situ (certificate_time inside the solves) old "
+          f"{so * 1e3:.3f} ms, new {sn * 1e3:.3f} ms, ratio of medians {sn / so:.2f}, median of ratios "
+          f"{np.median(warm[:, 3] / warm[:, 4]):.2f}; repeated (the recorded calls again) old {mo * 1e3:.3f} ms, "
+          f"new {mn * 1e3:.3f} ms, ratio of medians {mn / mo:.2f}, median of ratios "
+          f"{np.median(warm[:, 1] / warm[:, 0]):.2f}; verdicts agree on "
           f"{sum(r[2] for r in rows)}/{len(rows)} states; primal measures bit-identical on "
           f"{sum(r[4] for r in rows)}/{len(rows)}; largest |gap difference| {max(r[5] for r in rows):.1e}")
     statuses = [sol.status for _, sol in runs]
-    print("statuses:", {s: statuses.count(s) for s in sorted(set(statuses))})
+    print("statuses (recorded run):", {s: statuses.count(s) for s in sorted(set(statuses))},
+          "; in situ, old:", {s: st_old.count(s) for s in sorted(set(st_old))},
+          "new:", {s: st_new.count(s) for s in sorted(set(st_new))}, "; same state by state:", st_old == st_new)
     return 0 if all(r[2] for r in rows) else 1
 
 

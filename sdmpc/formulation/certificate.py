@@ -255,7 +255,8 @@ def certify(form, y: np.ndarray, h: np.ndarray, Z: np.ndarray | None = None, *,
         if not aset.usable:
             continue
         loc = None if local_dual is None or rel != relaxed else local_dual[idx]
-        rep = repair_dual(dform, Z[idx], aset.lazy(h[idx]), h[idx], enough=(cy, TOL_GAP), local=loc)
+        hd = h[idx]
+        rep = repair_dual(dform, Z[idx], aset.lazy(hd), hd, enough=(cy, TOL_GAP), local=loc)
         Zr = form.pad_from_relaxed(rep.Z) if rel else rep.Z
         # relative to |eps~| itself (> 0 at every x != 0; a zero objective cannot be certified)
         gap = abs(cy + float(h @ Zr)) / abs(cy) if cy != 0 else np.inf

@@ -748,14 +748,14 @@ def _metric_correction_g(form, lay, anchor, r):
         Xb = X[sl].reshape(c, k, k)
         Db = -(Z1 @ Xb @ Z1)
         D[pos] = Db.reshape(c, k * k)                      # symmetric: layout-free
-        eta[bsl] = np.sqrt(np.maximum(0.0, -np.einsum("bpq,bpq->b", Xb, Db)))
-    return D, eta
+        eta[bsl] = np.einsum("bpq,bpq->b", Xb, Db)
+    return D, np.sqrt(np.maximum(0.0, -eta))
 
 
-def _shares_pair(lay, anchor, Za, Zb):
-    """:func:`_shares` of two stacked duals at once (one product and one eigvalsh per size
-    group for both), rows in group order."""
-    X = np.stack([0.5 * (Za + Za[lay.T]), 0.5 * (Zb + Zb[lay.T])])[:, lay.P]
+def _shares_pair(lay, anchor, Za, Xb):
+    """:func:`_shares` of two duals at once (one product and one eigvalsh per size group for
+    both), rows in group order: ``Za`` stacked, ``Xb`` already symmetrised and gathered."""
+    X = np.stack([(0.5 * (Za + Za[lay.T]))[lay.P], Xb])
     lo = np.empty((2, lay.nb))
     for (k, c, sl, bsl), Li in zip(lay.groups, anchor.linv2):
         Y = Li @ X[:, sl].reshape(2 * c, k, k) @ Li.transpose(0, 2, 1)
@@ -798,7 +798,8 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
     raw_res = float(np.max(np.abs(r))) / lay.c_max
     Zc = Zsym - form.G @ _cho_solve(base.gram, r)        # Euclidean least-norm correction
     # the correction's blocks (group order); the solver's own only where needed (raw_eig)
-    lo, hi = _min_max_eig(lay, [0.5 * (Zc + Zc[lay.T])])
+    Xc = (0.5 * (Zc + Zc[lay.T]))[lay.P]                  # its blocks symmetrised, gathered
+    lo, hi = _min_max_eig(lay, Xc[None], gathered=True)
     lam_c = lo[0]
     rel_c = _rel_min(lo[0], hi[0])
     raw = []
@@ -864,6 +865,10 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
     def weight(de):
         return min(1.0, float(np.max((de + _SAFETY) / (1.0 + de))))
 
+    def weights(de):
+        """weight() of every row of ``de`` (the same operations, entry by entry)."""
+        return np.minimum(1.0, ((de + _SAFETY) / (1.0 + de)).max(axis=1)).tolist()
+
     def anchor_candidates(anchor_list):
         for anchor in anchor_list:
             anchor = _anchor_in_groups(anchor, lay)
@@ -873,29 +878,28 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
             Zm = Zsym + D
             hm = hz + float(h @ D)
             dc = np.maximum(0.0, -lam_c) / anchor.lam_min_g
-            shares = _shares_pair(lay, anchor, Zm, Zc) if anchor.linv is not None else None
             # the candidates in the order they are listed (ties keep it): Z1's metric with
             # lambda_min's bound d = max(0, -lambda_min(Z_b)) / lambda_min(Z1_b) + eta_b (needs the
             # solver's own eigenvalues) and with the generalised eigenvalue, then the Euclidean
-            # correction with both; each -<h, (1 - t) base + t Z1>
-            cands = [None]
-            if shares is not None:
-                t = weight(shares[0])
-                cands.append((-((1.0 - t) * hm + t * h1), Zm, t))
-            t = weight(dc)
-            cands.append((-((1.0 - t) * hc + t * h1), Zc, t))
-            if shares is not None:
-                t = weight(shares[1])
-                cands.append((-((1.0 - t) * hc + t * h1), Zc, t))
+            # correction with both; each -<h, (1 - t) base + t Z1>; the weights t of all at once
+            if anchor.linv is not None:
+                sm, sc = _shares_pair(lay, anchor, Zm, Xc)
+                ts = weights(np.stack([sm, dc, sc, eta]))
+                cands = [None, (-((1.0 - ts[0]) * hm + ts[0] * h1), Zm, ts[0]),
+                         (-((1.0 - ts[1]) * hc + ts[1] * h1), Zc, ts[1]),
+                         (-((1.0 - ts[2]) * hc + ts[2] * h1), Zc, ts[2])]
+            else:
+                t = weight(dc)
+                cands = [None, (-((1.0 - t) * hc + t * h1), Zc, t)]
             tried = 0
-            if shares is not None and not raw and hm < h1:
+            if anchor.linv is not None and not raw and hm < h1:
                 # d >= eta: the lambda_min candidate's weight is at least that of eta alone, and
                 # its bound (decreasing in t as hm < h1) at most that of eta alone, up to a few
                 # units of rounding (margin). When the generalised eigenvalue's candidate bounds
                 # better than that and than the Euclidean ones, it is the first of the sorted
                 # candidates: tried without the solver's eigenvalues, which are computed only
                 # if it is not kept (the search then goes on exactly as below)
-                t = weight(eta)
+                t = ts[3]
                 upper = -((1.0 - t) * hm + t * h1) + 1e-14 * (abs(hm) + abs(h1))
                 top = cands[1]
                 if top[0] > upper and all(top[0] > c[0] for c in cands[2:]):
