@@ -342,3 +342,52 @@ def test_an_exact_dual_above_eps_refutes_a_point_within_the_primal_tolerance():
     assert abs(float(S @ Zr) + cert.bound_excess * cy) <= float(np.abs(r) @ np.abs(sol.y)) + 1e-9 * abs(cy)
     s2 = float(np.dot(x, x))
     assert s2 * cy * (1 + cert.bound_excess) <= 3130097.19 * (1 + 1e-6)
+
+
+def test_layout_gathers_the_symmetrised_blocks(cstr_form):
+    """The certificate's hot path symmetrises every block at once (``0.5 * (Z + Z[T])``) and
+    gathers the blocks by size (``Z[P]``): bit for bit what the per-group reshapes give."""
+    from sdmpc.formulation.dual_repair import _blocks, _stack, layout
+
+    lay = layout(cstr_form)
+    assert layout(cstr_form) is lay                      # built once per form
+    Z = np.random.default_rng(0).standard_normal(cstr_form.stack_size)
+    Zs = 0.5 * (Z + Z[lay.T])
+    assert np.array_equal(Zs, _stack(cstr_form, _blocks(cstr_form, Z)))
+    X = Zs[lay.P]
+    for (k, c, sl, bsl), (_, _, B) in zip(lay.groups, _blocks(cstr_form, Z)):
+        assert np.array_equal(X[sl].reshape(c, k, k), B)
+    assert sorted(lay.order.tolist()) == list(range(len(cstr_form.blocks)))
+
+
+@pytest.mark.parametrize("name", core_backends())
+def test_raw_dual_violation_read_late_is_the_eager_value(cstr_solutions, cstr_form, name):
+    """The solver's own dual violation is computed when first read: the value is the one the
+    blocks give, recomputed here block by block."""
+    cert = cstr_solutions[name].certificate
+    if cert.gap is None or cert.repair_source.endswith("(relaxed form)"):
+        pytest.skip("no repair in the full form")
+    Z = cstr_solutions[name].Z
+    ref = 0.0
+    for b in cstr_form.blocks:
+        B = Z[b.span].reshape((b.size, b.size), order="F")
+        lam = np.linalg.eigvalsh(0.5 * (B + B.T))
+        ref = max(ref, max(0.0, -lam[0]) / max(1.0, -lam[0], lam[-1]))
+    assert cert.dual_violation == ref
+
+
+@pytest.mark.parametrize("name", core_backends())
+def test_deferred_candidates_give_what_trying_all_gives(cstr_solutions, cstr_form, cstr, name):
+    """With a target no candidate meets (tolerance 0) the search tries every candidate, as
+    without a target; candidates below the target are then checked only at the end, best bound
+    first: the same repaired dual must come out."""
+    from sdmpc.formulation.dual_repair import anchors_for, dual_anchors, repair_dual
+
+    sol = cstr_solutions[name]
+    h = cstr_form.rhs(cstr_form.theta(cstr.x0)[0])
+    anchors = anchors_for(dual_anchors(cstr_form), h)
+    cy = float(cstr_form.c @ sol.y)
+    every = repair_dual(cstr_form, sol.Z, anchors, h)
+    target = repair_dual(cstr_form, sol.Z, anchors, h, enough=(cy, 0.0))
+    assert np.array_equal(every.Z, target.Z) and every.source == target.source
+    assert every.exact and every.residual == target.residual and every.min_eig == target.min_eig

@@ -61,8 +61,17 @@ step 2 with the Euclidean correction.
 The candidate with the best bound ``-<h, Zr>`` among those that pass the check below is kept
 (all of them are valid bounds). With a target gap (the certificate's TOL_GAP) the candidates
 are tried from the cheapest and the search stops at the first that meets it: the Euclidean
-correction alone, the local anchor, the anchors already cached, the face alone, the anchors
-not yet computed (computed then), the face with an anchor.
+correction alone, the anchors already cached, the local anchor, the face alone, the anchors
+not yet computed (computed then), the face with an anchor. A candidate whose bound lies below
+the target by more than the tolerance is formed and checked only if nothing better passes (it
+cannot close the gap, nor bound above the objective); the result is the one checking it on
+the way gives.
+
+The hot path (an on-line step: Euclidean correction, then a cached anchor) works on the
+blocks gathered by size group once per form (:func:`layout`): one eigvalsh per size group for
+each batch of blocks, the solver's own eigenvalues only where a candidate needs them (the raw
+dual violation it reports is computed when first read), both bases' shares of an anchor in one
+batch. Its cost per step is measured in benchmarks/certificate_cost.py.
 Z1's metric does better on low-rank duals (interior-point solvers near the optimum), the
 Euclidean one when the solver's Z is well inside the cone (SDPA), the face on duals that
 are accurate in their face but with a residual of ~1e-6 (ipm, Clarabel on the spring-mass).
@@ -780,8 +789,8 @@ def repair_dual(form, Z: np.ndarray, anchors, h: np.ndarray, enough=None, local=
     cached) the anchors one at a time, the face without an anchor, the anchors not yet
     computed, and the face combined with an anchor. Without ``enough`` every candidate is tried.
     ``local``: a strictly feasible dual point of the same solve (stacked; :func:`_local_anchor`),
-    tried as an anchor right after the Euclidean correction alone: near this state's optimum,
-    its share costs far less gap than the state-independent anchors'.
+    tried as an anchor right after the cached anchors (before the face and the anchors not yet
+    computed): near this state's optimum its share costs less gap than theirs.
 
     With ``enough``, a candidate whose bound lies below the objective by more than the
     tolerance can neither close the gap nor bound above the objective: it is formed and checked
