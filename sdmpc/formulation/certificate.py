@@ -150,19 +150,6 @@ class FarkasEvidence:
         return self.proof is not None and bool(self.proof.proved)
 
 
-def _jacobi_scaled(mats):
-    """D^-1/2 S D^-1/2 with D = |diag S| floored (a congruence: PSD-ness is unchanged)."""
-    d = np.abs(np.diagonal(mats, axis1=1, axis2=2))
-    d = np.maximum(d, 1e-12 * d.max(axis=1, keepdims=True) + 1e-300)
-    r = 1.0 / np.sqrt(d)
-    return mats * r[:, :, None] * r[:, None, :]
-
-
-def _relative_violation(lam):
-    """Per block: max(0, -lambda_min) / max(1, max |lambda|), from ascending eigenvalues."""
-    return np.maximum(0.0, -lam[:, 0]) / np.maximum(1.0, np.maximum(-lam[:, 0], lam[:, -1]))
-
-
 #: a block whose lambda_min(S_b) exceeds this times max_i |S_b[i, i]| is positive definite with
 #: a margin that rounding cannot take away from its Jacobi-scaled version: lambda_min(D^-1/2 S_b
 #: D^-1/2) >= lambda_min(S_b) / max(D), and both eigenvalue computations err by at most ~k^2 u
@@ -176,9 +163,9 @@ def _primal_violations(form, S):
 
     Per block size one ``eigvalsh`` call for the primal blocks S_b, then one for the
     Jacobi-scaled versions of those not provably positive definite with a margin
-    (:data:`_JACOBI_SKIP`; the others add exactly 0 to the scaled violation); the
-    symmetrisation and the scaling are done for all blocks at once (the same operations, entry
-    by entry, as :func:`_jacobi_scaled` on each size group).
+    (:data:`_JACOBI_SKIP`; the others add exactly 0 to the scaled violation): ``D^-1/2 S_b
+    D^-1/2`` with D = |diag S_b| floored at 1e-12 times its largest (a congruence: PSD-ness is
+    unchanged). The symmetrisation and the scaling are done for all blocks at once.
     Returns (primal violation per block, lambda_min per block, worst scaled violation), block
     arrays in the order of the form's size groups (``layout(form).order``).
     """

@@ -229,7 +229,7 @@ class _Layout:
         # diagonal entries of its row and column (``jrow``, ``jcol``: indices into ``diag``)
         diag, dstart, dblock, jrow, jcol = [], [], [], [], []
         off = dn = 0
-        for b, (k, c, sl, bsl) in enumerate((g for g in groups)):
+        for k, c, sl, bsl in groups:
             a, bb = np.divmod(np.arange(k * k), k)
             for j in range(c):
                 diag.append(off + j * k * k + np.arange(k) * (k + 1))
@@ -286,8 +286,8 @@ except ImportError:                                       # pragma: no cover
 
 def eigvalsh(a):
     """``np.linalg.eigvalsh(a)`` for a float64 stack of symmetric matrices, the same LAPACK call
-    without the wrapper's type checks and error-state context (~3 us per call, 15 calls per
-    certificate); a non-finite result (LAPACK did not converge) is redone by
+    without the wrapper's type checks and error-state context (~3 us per call, about a dozen
+    calls per certificate); a non-finite result (LAPACK did not converge) is redone by
     ``np.linalg.eigvalsh``, which raises as it always did."""
     if _EIGVALSH_LO is None:                              # pragma: no cover
         return np.linalg.eigvalsh(a)
@@ -731,11 +731,6 @@ def _min_eig(lay, Zr):
     """min_b lambda_min(Zr_b) / max |lambda(Zr_b)| (blocks symmetrised), as DualRepair reports it."""
     lo, hi = _min_max_eig(lay, [0.5 * (Zr + Zr[lay.T])])
     return float(_rel_min(lo, hi).min())
-
-
-def _measure(form, Zr, abs_GT):
-    """(residual, min_eig) of a repaired dual, as :class:`DualRepair` reports them."""
-    return _residual(form, Zr, abs_GT), _min_eig(layout(form), Zr)
 
 
 def _anchor_in_groups(anchor, lay):
