@@ -85,6 +85,8 @@ class ConicForm:
     #: offered by a backend that forms it faster than the anchors' dense products (the ipm's
     #: structured Schur complement); None: the dense products
     schur_hessian: object = field(default=None, repr=False)
+    #: the certificate's gather and transpose of the size groups (dual_repair), made on first use
+    _certificate_layout: object = field(default=None, repr=False)
 
     def __post_init__(self):
         # blocks grouped by size, so that certificates run one batched eigvalsh per size

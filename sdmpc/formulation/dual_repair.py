@@ -254,10 +254,10 @@ class _Layout:
 def layout(form) -> _Layout:
     """The form's :class:`_Layout` (built on first use, kept on the form while its size groups
     are the same object)."""
-    lay = form.__dict__.get("_certificate_layout")
+    lay = form._certificate_layout
     if lay is None or lay.key is not form.size_groups():
         lay = _Layout(form)
-        form.__dict__["_certificate_layout"] = lay
+        form._certificate_layout = lay
     return lay
 
 
@@ -278,10 +278,21 @@ def _min_max_eig(lay, vecs, eig=None, gathered=False):
     return lo, hi
 
 
-try:        # numpy's own gufunc behind np.linalg.eigvalsh (LAPACK syevd, lower triangle)
-    from numpy.linalg._umath_linalg import eigvalsh_lo as _EIGVALSH_LO
-except ImportError:                                       # pragma: no cover
-    _EIGVALSH_LO = None
+def _numpy_eigvalsh_gufunc():
+    """numpy's own gufunc behind np.linalg.eigvalsh (LAPACK syevd, lower triangle), if this numpy
+    has it under that private name and it gives np.linalg.eigvalsh's answer; else None (then
+    np.linalg.eigvalsh itself is used)."""
+    try:
+        from numpy.linalg._umath_linalg import eigvalsh_lo
+        a = np.array([[[2.0, 1.0], [1.0, 2.0]]])
+        if np.allclose(eigvalsh_lo(a, signature="d->d"), np.linalg.eigvalsh(a)):
+            return eigvalsh_lo
+    except Exception:                                     # pragma: no cover
+        pass
+    return None                                           # pragma: no cover
+
+
+_EIGVALSH_LO = _numpy_eigvalsh_gufunc()
 
 
 def eigvalsh(a):
