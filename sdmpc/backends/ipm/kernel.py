@@ -690,6 +690,8 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
         # iterations on warm closed loops
         a_aff = np.floor(a_aff * 8.0) / 8.0
         sigma = (1.0 - a_aff) ** 3
+        # the refinement gate of this iteration's correctors (refine)
+        skip_dual, skip_gap = REFINE_GATE * sigma * dres_abs, REFINE_GATE * sigma * abs(rg)
 
         # ------------------------------------------------------ corrector
         # residuals reduced by (1 - sigma), centring sigma mu, second-order term sym(Sh Zh)
@@ -713,8 +715,7 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
                                    r2h, r3, rc, rt, D, Dr, tN, tmpn, u, dy, Sh, Zh, Wf)
             dtau, dkap, e_dual = refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa,
                                         r1, r3, dtau, dkap, D, Dr, tN, tmpn, u, dy, Sh, Zh, zN, e1, dyc, Shc, Zhc,
-                                        Wf, REFINE_STEPS, rst, REFINE_GATE * sigma * dres_abs,
-                                        REFINE_GATE * sigma * abs(rg))
+                                        Wf, REFINE_STEPS, rst, skip_dual, skip_gap)
             hist[it, 15] = rst[0]
             hist[it, 16] = rst[1]
             hist[it, 17] = rst[2]
@@ -751,8 +752,7 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
                                          Sh2, Zh2, Wf)
                 dtau2, dkap2, _ = refine(blk, Gs, GTs, c, Ri, RiT, Lm, dm, hh, cmg, v, den, inv_lsum, tau, kappa,
                                          r1, r3, dtau2, dkap2, D, Dr, tN, tmpn, u, dy2, Sh2, Zh2, zN, e1, dyc, Shc,
-                                         Zhc, Wf, REFINE_STEPS, rst, REFINE_GATE * sigma * dres_abs,
-                                         REFINE_GATE * sigma * abs(rg))
+                                         Zhc, Wf, REFINE_STEPS, rst, skip_dual, skip_gap)
             a2 = min(1.0, step * step_length(blk, Sh2, Zh2, inv_sqrt, dtau2, dkap2, tau, kappa,
                                              1.0 / step, Wf, wv, cnt))
             # tN now holds the second direction's dZ when it was refined (not through the QR)

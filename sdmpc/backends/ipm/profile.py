@@ -132,11 +132,8 @@ def profile_iteration(solver, x, *, iteration: int = 3, repeats: int = 10, warm=
         blk, min(1.0, step * a), w["lam"], w["Sh"], w["Zh"], w["Ri"], w["lam_new"], w["Ri_new"], Wf, wv, cnt),
         repeats)
 
-    def update():
-        spmv(data.Gs, w["dy"], w["rp"])
-        kernel.scale_blocks(blk, w["RiT"], w["Zh"], w["dZ"], Wf)
-
-    sec["step update (G dy, dZ = R^-T Zhat R^-1)"] = _best(update, repeats)
+    # dZ = R^-T Zhat R^-1 is the one the corrector's last dual residual formed (hsd): G dy is left
+    sec["step update (G dy)"] = _best(lambda: spmv(data.Gs, w["dy"], w["rp"]), repeats)
     return {"schur": data.schur, "n_vars": n, "largest_block": int(blk[:, 0].max()),
             "iterations_to_optimal": int(full[1]), "status": kernel.STATUS[full[0]],
             "refined_iterations": int(np.sum(corrections > 0)),
