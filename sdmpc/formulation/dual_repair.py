@@ -300,9 +300,7 @@ def eigvalsh(a):
     without the wrapper's type checks and error-state context (~3 us per call, about a dozen
     calls per certificate); a non-finite result (LAPACK did not converge) is redone by
     ``np.linalg.eigvalsh``, which raises as it always did."""
-    if _EIGVALSH_LO is None:                              # pragma: no cover
-        return np.linalg.eigvalsh(a)
-    lam = _EIGVALSH_LO(a, signature="d->d")
+    lam = _eigvalsh_unchecked(a)
     if not np.isfinite(lam[..., 0]).all():
         return np.linalg.eigvalsh(a)
     return lam
@@ -594,7 +592,7 @@ def anchors_for(anchors, h: np.ndarray) -> list:
 
 def _metric_correction(form, groups, chol, r):
     """D = -Z1 (G w) Z1 with G^T (Z1 x Z1) G w = r (so G^T D = -r), and eta_b per block."""
-    Gw = form.G @ sla.cho_solve(chol, r, check_finite=False)
+    Gw = form.G @ _cho_solve(chol, r)
     D = np.empty(form.stack_size)
     eta = np.empty(len(form.blocks))
     for (k, idx, pos), Z1 in zip(form.size_groups(), groups):
@@ -618,8 +616,7 @@ def dual_anchors(form) -> list:
 
 def _relative_min_eig(lam):
     """Per block lambda_min / max(tiny, max |lambda|) from ascending eigenvalues."""
-    scale = np.maximum(np.abs(lam[:, 0]), np.abs(lam[:, -1]))
-    return lam[:, 0] / np.maximum(scale, 1e-300)
+    return _rel_min(lam[:, 0], lam[:, -1])
 
 
 def _face_masks(eig, tau):
