@@ -287,6 +287,7 @@ def closed_loops(backend: str) -> list:
         recs = ctrl.records
         rows.append({"case": case.name, "steps": len(recs),
                      "optimal": sum(1 for r in recs if r["status"] == "optimal"),
+                     "iterations": sum(r["iterations"] or 0 for r in recs),
                      "fallbacks": ctrl.n_fallbacks, "J": float(traj.cost), "gamma0": float(recs[0]["gamma"]),
                      "max_constraint": float(traj.max_constraint),
                      "median_ms": 1e3 * statistics.median(r["time"] for r in recs),

@@ -129,12 +129,34 @@ def test_warm_start_is_used_and_certified(cstr_form):
     assert raw.info["warm"] is True
 
 
+def test_warm_point_is_on_the_way_to_the_optimum(cstr_form, cstr):
+    """The warm point kept for the next step (the first iterate with relative gap and primal
+    residual below warm_gap and complementarity below warm_compl). From the cold start at x0 (a
+    strictly dual-feasible anchor) the gap and the residual are small within 3 iterations, while
+    the embedding's tau still moves: without the complementarity condition the point kept has a
+    primal cost of 0.3 % of the optimum (the next step then took 23 iterations instead of 14)."""
+    theta, _ = cstr_form.theta(cstr.x0)
+    h = cstr_form.rhs(theta)
+    costs = {}
+    for key, opts in (("default", {}), ("gap only", {"warm_compl": float("inf")})):
+        solver = sdmpc.backends.get("ipm").setup(cstr_form, warm_start=True, **opts)
+        sol = solver.solve(cstr.x0)
+        assert sol.status == "optimal"
+        yw, Zw = solver._last[id(solver._data)]
+        optimum = float(cstr_form.c @ sol.y)
+        costs[key] = float(cstr_form.c @ yw) / optimum
+        assert np.all(np.isfinite(cstr_form.slack(yw, h))) and np.all(np.isfinite(Zw))
+    assert costs["default"] >= 0.25, costs
+    assert costs["gap only"] < 0.01, costs      # the failure the condition removes
+
+
 @pytest.mark.parametrize("opts, match", [
     ({"max_iters": 10}, "unknown ipm option 'max_iters'"),
     ({"max_iter": 0}, "max_iter must be an integer >= 1"),
     ({"tol_feas": -1.0}, "tol_feas must be a number > 0"),
     ({"step": 1.5}, r"step must be a number in \(0, 1\)"),
     ({"warm_gap": 0.0}, "warm_gap must be a number > 0"),
+    ({"warm_compl": -1.0}, "warm_compl must be a number > 0"),
 ])
 def test_bad_options(cstr_form, opts, match):
     with pytest.raises(ValueError, match=match):

@@ -54,9 +54,9 @@ slackness: near the optimum Z lives on the near-null space of S(y)), for each ta
 
 Two more candidates need no state-independent anchor: the Euclidean correction alone, where it
 stays in the cone to rounding (SDPA's duals, well inside it), and the **local anchor**: a
-strictly feasible dual point of the same solve (ipm's iterate at relative gap <= warm_gap,
-whose dual residual is still at rounding level), corrected onto ``G^T Z = c`` and used as Z1 in
-step 2 with the Euclidean correction.
+strictly feasible dual point of the same solve (ipm's warm point: its first iterate with relative
+gap <= warm_gap and complementarity <= warm_compl, whose dual residual is still at rounding
+level), corrected onto ``G^T Z = c`` and used as Z1 in step 2 with the Euclidean correction.
 
 The candidate with the best bound ``-<h, Zr>`` among those that pass the check below is kept
 (all of them are valid bounds). With a target gap (the certificate's TOL_GAP) the candidates

@@ -18,7 +18,9 @@ method:
   congruences around the sparse G (no (unknowns x block entries) matrix is stored);
 * **Mehrotra's predictor-corrector** with exact step lengths, the primal step from the
   linearised equation, and **warm starts** (``warm_start=True``) from a well-centred iterate
-  of the previous solve; the relaxed form's first solve starts from the full form's last point;
+  of the previous solve (its first with relative gap and primal residual below ``warm_gap``
+  and complementarity below ``warm_compl``); the relaxed form's first solve starts from the
+  full form's last point;
 * near the optimum the Schur complement's condition number passes 1/eps_machine: an
   indefinite factorisation is regularised (:func:`.schur.factor`), each corrector direction
   gets up to three steps of **iterative refinement** on the dual and gap equations (the ones
@@ -257,7 +259,8 @@ class IpmBackend(Solver):
         raw = super()._run(data, h)
         point = raw.info.pop("warm_point", None)
         if point is not None and raw.y is not None:
-            # the warm point is an iterate well before the end (relative gap <= warm_gap), where
+            # the warm point is an iterate well before the end (gap <= warm_gap, complementarity
+            # <= warm_compl), where
             # the dual residual is still at rounding level: the certificate's local anchor
             raw.info["local_dual"] = point[1]
         if point is not None and id(data) in self._last:

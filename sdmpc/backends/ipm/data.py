@@ -39,6 +39,10 @@ DEFAULTS = {
                              # with relative gap and primal residual below warm_gap (well
                              # centred), not from its optimum (4 CSTR closed loops, median warm
                              # iterations: 0.03-0.15 lowest; benchmarks/README.md)
+    "warm_compl": 0.5,       # ... and relative complementarity below warm_compl: after a cold
+                             # start from a dual anchor the gap and the primal residual fall
+                             # below warm_gap long before the point nears the optimum (4 CSTR
+                             # closed loops: mean warm iterations 12.2 -> 11.1; benchmarks/README.md)
     "qr_trigger": 1e-7,      # the end game's QR (kernel.qr_solve, small problems: QR_MAX_WORK)
                              # starts once a refined corrector's dual-equation error exceeds the
                              # dual residual and qr_trigger (relative, like tol_dual)
@@ -52,7 +56,7 @@ DEFAULTS = {
 }
 
 FLOAT_OPTIONS = ("tol_feas", "tol_dual", "tol_gap", "tol_compl", "tol_infeas", "step",
-                 "dual_start", "warm_floor", "warm_floor_dual", "warm_gap", "qr_trigger")
+                 "dual_start", "warm_floor", "warm_floor_dual", "warm_gap", "qr_trigger", "warm_compl")
 SCHUR_MODES = ("structured", "dense")
 #: the kernel's QR end game (kernel.qr_form: LAPACK's QR of the (svec entries Ns x unknowns n)
 #: scaled operator, ~4 Ns n^2 flops and 3 Ns n doubles per iteration once started): in every

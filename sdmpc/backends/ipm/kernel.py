@@ -518,6 +518,7 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
     tol_feas, tol_dual, tol_gap, tol_compl, tol_infeas = fpar[0], fpar[1], fpar[2], fpar[3], fpar[4]
     step, dual_start, warm_floor, warm_floor_dual, warm_gap = fpar[5], fpar[6], fpar[7], fpar[8], fpar[9]
     qr_trigger = fpar[10]
+    warm_compl = fpar[11]
     max_iter, stall, schur_mode, qr_allowed = ipar[0], ipar[1], ipar[2], ipar[3] != 0
     nb = blk.shape[0]
     n = c.size
@@ -625,7 +626,7 @@ def hsd(blk, nu, Gs, GTs, dense, struct, c, hi, L0, d0, y0, Z0, mode, fpar, ipar
             since_best = 0
         else:
             since_best += 1
-        if not has_warm and relgap <= warm_gap and pres <= warm_gap:
+        if not has_warm and relgap <= warm_gap and pres <= warm_gap and compl <= warm_compl:
             for i in range(n):
                 yw[i] = y[i] / tau
             for j in range(N):
