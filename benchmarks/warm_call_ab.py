@@ -93,6 +93,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("versions", nargs="+", help="git revisions or directories (the first is the reference)")
     ap.add_argument("--rounds", type=int, default=12, help="loops per version (default 12)")
+    ap.add_argument("--per-state", action="store_true",
+                    help="also print each state's minimum call time and iterations per version")
     args = ap.parse_args(argv)
     if args.rounds < 1:
         ap.error("--rounds must be >= 1")
@@ -151,6 +153,11 @@ def main(argv=None) -> int:
         print(f"{v:14s} {np.median(its):8.1f} / {sum(its):4d} {bad:7d} {med[0]:8.2f} {med[1]:7.2f} "
               f"{med[2]:6.2f} {rest:6.2f} {best[:, 0].mean():9.2f} {med[0] / ref_med:8.3f} "
               f"{np.median(rounds / ref_rounds):13.3f}")
+    if args.per_state:
+        print("\nper state (minimum call ms over the loops / iterations):")
+        for v, info, run in zip(args.versions, infos, runs):
+            best = (np.array(run) * 1e3).min(axis=0)[:, 0]
+            print(f"{v:14s} " + " ".join(f"{t:5.1f}/{i:<2d}" for t, i in zip(best, info["its"][1:])))
     print("call, solve, cert, rest: median over the states of each state's minimum over the loops "
           "(thread CPU ms); x first/round: median over the loops of the ratio of loop medians")
     return 0
