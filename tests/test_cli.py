@@ -21,9 +21,14 @@ def test_compare_json_matches_the_run(tmp_path, capsys):
         for key in ("rel_dev", "max_violation", "setup_time_s", "solve_time_s", "solve_time_min_s", "iterations"):
             assert r[key] is not None
     assert min(r["rel_dev"] for r in rows.values()) == 0.0
-    printed = capsys.readouterr().out
+    printed = capsys.readouterr().out.splitlines()
     for r in rows.values():
-        assert r["backend"] in printed and f"{r['eps']:.8g}" in printed
+        # the table prints eps to the digits that differ between the backends: its row's eps is
+        # the JSON's rounded to those digits
+        row = next(line.split() for line in printed if line.startswith(r["backend"] + " "))
+        shown = row[3]
+        decimals = len(shown.split(".")[1]) if "." in shown else 0
+        assert abs(float(shown) - r["eps"]) <= 0.5 * 10.0 ** -decimals * (1 + 1e-9), (shown, r["eps"])
 
 
 def test_infeasible_state_exit_code_1(capsys):

@@ -623,19 +623,27 @@ def test_dual_restoration_runs_only_where_the_first_dual_does_not_certify(cstr_f
 
 
 def test_dual_restoration_lowers_the_residual_inside_the_cone():
-    """Where the restoration changes the dual (a suite state whose solve ends with a dual
-    residual of ~1e-7), G^T Z - c falls by orders of magnitude and every block of Z stays
-    positive definite."""
-    from sdmpc.backends.ipm import restore_dual
+    """The restoration on a dual whose residual is above rounding: the best iterate a suite
+    solve leaves in the workspace, scaled by 1 + 1e-7 (G^T Z - c tau then ~1e-7 c tau; a
+    solve's own end residual was ~1e-7 on one machine and at rounding on another, so the
+    perturbation makes the case the same everywhere; 1e-7 I per block instead leaves the cone
+    under the metric correction). G^T Z - c falls by orders of magnitude and every block of Z
+    stays positive definite."""
+    from sdmpc.backends.ipm import layout, restore_dual
     from sdmpc.examples.suite import suite
 
     case = next(c for c in suite() if c.name == "random-n3-m2-v4-stable-s4")
     form = sdmpc.formulate(case.problem)
     solver = sdmpc.backends.get("ipm").setup(form, prove_infeasibility=False)
     raw = solver.solve_conic(form.rhs(form.theta(case.states["edge-in"])[0]))
-    before = np.max(np.abs(form.dual_map(raw.Z) - form.c))
-    out = restore_dual(solver._data, raw.info["restore_tau"])
-    assert out is not None, "the restoration kept no correction (the kernel's end point changed?)"
+    taub = raw.info["restore_tau"]
+    data = solver._data
+    Zb = layout.views(data.ws, data.seg, data.segs)["Zb"]
+    Zb *= 1.0 + 1e-7
+    before = np.max(np.abs(form.dual_map(Zb / taub) - form.c))
+    assert before > 1e-9                # the perturbation is what the restoration has to remove
+    out = restore_dual(data, taub)
+    assert out is not None, "the restoration kept no correction"
     Z, dres = out
     after = np.max(np.abs(form.dual_map(Z) - form.c))
     assert after < 1e-3 * before

@@ -93,7 +93,8 @@ def test_lookup_matches_the_definition(cstr_table):
     np.testing.assert_array_equal(idx, ref[inside])
     for x, i in zip(Xin[:50], idx[:50]):
         assert tab.index(x) == i and isinstance(tab.index(x), int)
-        np.testing.assert_array_equal(tab(x), tab.K[i] @ x)
+        # u = K_i x (to rounding: the table's product may sum in another order than @ here)
+        np.testing.assert_allclose(tab(x), tab.K[i] @ x, rtol=1e-14, atol=0)
     U = tab(Xin)
     np.testing.assert_allclose(U, np.einsum("bij,bj->bi", tab.K[idx], Xin), rtol=1e-14, atol=0)
     # the binary search relies on the values being strictly ordered, verified on construction;
