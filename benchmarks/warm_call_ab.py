@@ -32,7 +32,14 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
+# one thread for BLAS, OpenMP and numba, here (the loop's states, simulated before numpy's BLAS
+# would be set otherwise) and in every worker, whatever the caller's environment: the states
+# and the timings then do not depend on it
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+for _var in THREAD_VARIABLES:
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -98,9 +105,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.rounds < 1:
         ap.error("--rounds must be >= 1")
-    env = dict(os.environ)
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-        env.setdefault(var, "1")
+    env = dict(os.environ)                  # the thread variables set above included
     made: list[Path] = []
     procs = []
     with tempfile.TemporaryDirectory(prefix="sdmpc-ab-") as tmpdir:
@@ -140,9 +145,11 @@ def main(argv=None) -> int:
     print(f"{'version':14s} {'warm its med/sum':>16s} {'not opt':>7s} {'call ms':>8s} {'solve':>7s} "
           f"{'cert':>6s} {'rest':>6s} {'mean call':>9s} {'x first':>8s} {'x first/round':>13s}")
     ref_med = ref_rounds = None
+    bests = []
     for v, info, run in zip(args.versions, infos, runs):
         a = np.array(run) * 1e3                     # rounds x states x (call, solve, certificate)
         best = a.min(axis=0)
+        bests.append(best[:, 0])
         med = np.median(best, axis=0)
         rest = float(np.median(best[:, 0] - best[:, 1] - best[:, 2]))
         rounds = np.median(a[:, :, 0], axis=1)
@@ -155,8 +162,7 @@ def main(argv=None) -> int:
               f"{np.median(rounds / ref_rounds):13.3f}")
     if args.per_state:
         print("\nper state (minimum call ms over the loops / iterations):")
-        for v, info, run in zip(args.versions, infos, runs):
-            best = (np.array(run) * 1e3).min(axis=0)[:, 0]
+        for v, info, best in zip(args.versions, infos, bests):
             print(f"{v:14s} " + " ".join(f"{t:5.1f}/{i:<2d}" for t, i in zip(best, info["its"][1:])))
     print("call, solve, cert, rest: median over the states of each state's minimum over the loops "
           "(thread CPU ms); x first/round: median over the loops of the ratio of loop medians")

@@ -134,7 +134,7 @@ def test_warm_point_is_on_the_way_to_the_optimum(cstr_form, cstr):
     residual below warm_gap and complementarity below warm_compl). From the cold start at x0 (a
     strictly dual-feasible anchor) the gap and the residual are small within 3 iterations, while
     the embedding's tau still moves: without the complementarity condition the point kept has a
-    primal cost of 0.3 % of the optimum (the next step then took 23 iterations instead of 14)."""
+    primal cost of 0.3 % of the optimum (the next step then took 23 iterations instead of 13)."""
     theta, _ = cstr_form.theta(cstr.x0)
     h = cstr_form.rhs(theta)
     costs = {}

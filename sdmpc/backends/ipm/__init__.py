@@ -260,8 +260,8 @@ class IpmBackend(Solver):
         point = raw.info.pop("warm_point", None)
         if point is not None and raw.y is not None:
             # the warm point is an iterate well before the end (gap <= warm_gap, complementarity
-            # <= warm_compl), where
-            # the dual residual is still at rounding level: the certificate's local anchor
+            # <= warm_compl), where the dual residual is still at rounding level: the
+            # certificate's local anchor
             raw.info["local_dual"] = point[1]
         if point is not None and id(data) in self._last:
             self._last[id(data)] = point
